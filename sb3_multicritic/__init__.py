@@ -1,0 +1,25 @@
+"""Multi-critic policy optimization for Stable-Baselines3."""
+
+import gymnasium as gym
+
+from sb3_multicritic.common.buffers import MultiCriticDictRolloutBuffer, MultiCriticRolloutBuffer
+from sb3_multicritic.common.envs import MultiAgentGoalEnv
+from sb3_multicritic.common.metrics import similarity
+from sb3_multicritic.common.policies import MultiCriticCnnPolicy, MultiCriticMultiInputPolicy, MultiCriticPolicy
+from sb3_multicritic.ppo_multicritic import MultiCriticPPO
+
+__version__ = "0.1.0"
+
+if "sb3_multicritic/MultiAgentGoal-v0" not in gym.registry:
+    gym.register("sb3_multicritic/MultiAgentGoal-v0", entry_point="sb3_multicritic.common.envs:MultiAgentGoalEnv")
+
+__all__ = [
+    "MultiAgentGoalEnv",
+    "MultiCriticCnnPolicy",
+    "MultiCriticDictRolloutBuffer",
+    "MultiCriticMultiInputPolicy",
+    "MultiCriticPPO",
+    "MultiCriticPolicy",
+    "MultiCriticRolloutBuffer",
+    "similarity",
+]

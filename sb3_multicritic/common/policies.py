@@ -1,0 +1,233 @@
+"""Actor-critic policies with one value output per reward component."""
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.distributions import Distribution
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.torch_layers import (
+    BaseFeaturesExtractor,
+    CombinedExtractor,
+    MlpExtractor,
+    NatureCNN,
+    create_mlp,
+)
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+
+CRITIC_MODES = ("single", "hybrid", "multi")
+
+
+class EnsembleCritic(nn.Module):
+    """
+    ``n_critics`` MLP value networks with the same architecture, evaluated as one batched ensemble.
+
+    Weights are stacked along a leading member axis so that a forward pass costs one matmul for the
+    first layer and one batched matmul (``baddbmm``) for each further layer, whatever ``n_critics`` is.
+
+    :param n_critics: number of value networks
+    :param input_dim: size of the (shared) input features
+    :param net_arch: hidden layer sizes of every member
+    :param activation_fn: activation between layers
+    """
+
+    def __init__(self, n_critics: int, input_dim: int, net_arch: Sequence[int], activation_fn: type[nn.Module]):
+        super().__init__()
+        self.n_critics = n_critics
+        dims = [input_dim, *net_arch, 1]
+        self.weights = nn.ParameterList([nn.Parameter(th.empty(n_critics, d_in, d_out)) for d_in, d_out in zip(dims, dims[1:])])
+        self.biases = nn.ParameterList([nn.Parameter(th.empty(n_critics, 1, d_out)) for d_out in dims[1:]])
+        self.activation = activation_fn()
+        self.reset_parameters()
+
+    def reset_parameters(self, hidden_gain: float | None = None, output_gain: float | None = None) -> None:
+        """
+        Initialize every member like ``nn.Linear`` (default) or orthogonally with the given gains.
+
+        :param hidden_gain: orthogonal gain of the hidden layers (None: PyTorch's default init)
+        :param output_gain: orthogonal gain of the output layer
+        """
+        n_layers = len(self.weights)
+        for layer, (weight, bias) in enumerate(zip(self.weights, self.biases)):
+            gain = output_gain if layer == n_layers - 1 else hidden_gain
+            for member in range(self.n_critics):
+                if gain is None:
+                    bound = 1.0 / np.sqrt(weight.shape[1])
+                    nn.init.uniform_(weight.data[member], -bound, bound)
+                    nn.init.uniform_(bias.data[member], -bound, bound)
+                else:
+                    nn.init.orthogonal_(weight.data[member], gain=gain)
+                    bias.data[member].fill_(0.0)
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        """
+        :param features: (batch, input_dim)
+        :return: values of shape (batch, n_critics)
+        """
+        first_w, first_b = self.weights[0], self.biases[0]
+        k, d_in, d_out = first_w.shape
+        # The input is shared: one matmul against all members' first layers at once.
+        hidden = (features @ first_w.permute(1, 0, 2).reshape(d_in, k * d_out)).reshape(-1, k, d_out).transpose(0, 1)
+        hidden = hidden + first_b
+        for weight, bias in zip(self.weights[1:], self.biases[1:]):
+            hidden = th.baddbmm(bias, self.activation(hidden), weight)
+        return hidden.squeeze(-1).transpose(0, 1)
+
+
+class CriticList(nn.Module):
+    """
+    Independent value networks of different architectures, one output each.
+
+    :param input_dim: size of the (shared) input features
+    :param net_archs: hidden layer sizes of each critic
+    :param activation_fn: activation between layers
+    """
+
+    def __init__(self, input_dim: int, net_archs: Sequence[Sequence[int]], activation_fn: type[nn.Module]):
+        super().__init__()
+        self.critics = nn.ModuleList(nn.Sequential(*create_mlp(input_dim, 1, list(arch), activation_fn)) for arch in net_archs)
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        """
+        :param features: (batch, input_dim)
+        :return: values of shape (batch, n_critics)
+        """
+        return th.cat([critic(features) for critic in self.critics], dim=1)
+
+
+def _normalize_critic_net_arch(critic_net_arch: Any, n_critics: int) -> list[int] | list[list[int]]:
+    """Validate ``critic_net_arch``: one list of ints for all critics, or one list per critic."""
+    if critic_net_arch is None:
+        return [64, 64]
+    arch = list(critic_net_arch)
+    if all(isinstance(size, (int, np.integer)) for size in arch):
+        return [int(size) for size in arch]
+    if all(isinstance(sub, (list, tuple)) for sub in arch):
+        if len(arch) != n_critics:
+            raise ValueError(f"critic_net_arch gives {len(arch)} architectures, expected one per critic ({n_critics})")
+        return [[int(size) for size in sub] for sub in arch]
+    raise ValueError(f"critic_net_arch must be a list of layer sizes or a list of such lists, got {critic_net_arch!r}")
+
+
+class MultiCriticPolicy(ActorCriticPolicy):
+    """
+    Actor-critic policy whose value function has one output per reward component.
+
+    The actor is SB3's (``net_arch["pi"]``, ``action_net``, ``log_std``). The critic depends on ``critic``:
+
+    - ``"single"``: SB3's value network, one output (identical to ``ActorCriticPolicy``);
+    - ``"hybrid"``: one value network (``net_arch["vf"]``) with a head of ``n_critics`` outputs;
+    - ``"multi"``: ``n_critics`` independent value networks on the features, as a batched
+      :class:`EnsembleCritic` when they share ``critic_net_arch``, a :class:`CriticList` otherwise.
+
+    :param critic: ``"single"``, ``"hybrid"`` or ``"multi"``
+    :param n_critics: number of reward components (value outputs of hybrid and multi)
+    :param critic_net_arch: hidden sizes of each value network of ``"multi"``: one list for all critics
+        or one list per critic. Defaults to ``net_arch["vf"]``.
+    :param kwargs: all other arguments of :class:`stable_baselines3.common.policies.ActorCriticPolicy`
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        activation_fn: type[nn.Module] = nn.Tanh,
+        *args: Any,
+        critic: str = "single",
+        n_critics: int = 1,
+        critic_net_arch: list[int] | list[list[int]] | None = None,
+        **kwargs: Any,
+    ):
+        if critic not in CRITIC_MODES:
+            raise ValueError(f"Unknown critic {critic!r}: expected one of {CRITIC_MODES}")
+        if int(n_critics) < 1:
+            raise ValueError(f"n_critics must be a positive integer, got {n_critics!r}")
+        self.critic = critic
+        self.n_critics = int(n_critics)
+        if critic_net_arch is None and isinstance(net_arch, dict) and "vf" in net_arch:
+            critic_net_arch = net_arch["vf"]
+        self.critic_net_arch = _normalize_critic_net_arch(critic_net_arch, self.n_critics)
+        if critic == "hybrid" and isinstance(self.critic_net_arch[0], list):
+            raise ValueError("critic='hybrid' has one value network: critic_net_arch must be a single list of layer sizes")
+        super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, *args, **kwargs)
+
+    @property
+    def n_value_outputs(self) -> int:
+        """Number of values the critic returns per state (1 for ``"single"``)."""
+        return 1 if self.critic == "single" else self.n_critics
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(critic=self.critic, n_critics=self.n_critics, critic_net_arch=self.critic_net_arch)
+        return data
+
+    def _build_mlp_extractor(self) -> None:
+        net_arch = self.net_arch
+        if self.critic == "multi":
+            # The value networks live in ``value_net``; the extractor only feeds them the features.
+            pi_arch = net_arch.get("pi", []) if isinstance(net_arch, dict) else net_arch
+            net_arch = dict(pi=list(pi_arch), vf=[])
+        elif self.critic == "hybrid":
+            pi_arch = net_arch.get("pi", []) if isinstance(net_arch, dict) else net_arch
+            net_arch = dict(pi=list(pi_arch), vf=list(self.critic_net_arch))
+        self.mlp_extractor = MlpExtractor(self.features_dim, net_arch=net_arch, activation_fn=self.activation_fn, device=self.device)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        super()._build(lr_schedule)
+        if self.critic == "single":
+            return
+        latent_dim_vf = self.mlp_extractor.latent_dim_vf
+        if self.critic == "hybrid":
+            self.value_net = nn.Linear(latent_dim_vf, self.n_critics)
+            if self.ortho_init:
+                self.value_net.apply(lambda module: self.init_weights(module, gain=1))
+        elif isinstance(self.critic_net_arch[0], list):
+            self.value_net = CriticList(latent_dim_vf, self.critic_net_arch, self.activation_fn)
+            if self.ortho_init:
+                for critic in self.value_net.critics:
+                    critic[:-1].apply(lambda module: self.init_weights(module, gain=np.sqrt(2)))
+                    critic[-1].apply(lambda module: self.init_weights(module, gain=1))
+        else:
+            self.value_net = EnsembleCritic(self.n_critics, latent_dim_vf, self.critic_net_arch, self.activation_fn)
+            if self.ortho_init:
+                self.value_net.reset_parameters(hidden_gain=np.sqrt(2), output_gain=1.0)
+        self.value_net.to(self.device)
+        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+
+    def evaluate_distribution(self, obs: PyTorchObs) -> tuple[Distribution, th.Tensor]:
+        """
+        One forward pass through actor and critics.
+
+        :param obs: observation batch
+        :return: the action distribution and the values, shape (batch, n_value_outputs)
+        """
+        features = self.extract_features(obs)
+        if self.share_features_extractor:
+            latent_pi, latent_vf = self.mlp_extractor(features)
+        else:
+            pi_features, vf_features = features
+            latent_pi = self.mlp_extractor.forward_actor(pi_features)
+            latent_vf = self.mlp_extractor.forward_critic(vf_features)
+        return self._get_action_dist_from_latent(latent_pi), self.value_net(latent_vf)
+
+
+class MultiCriticCnnPolicy(MultiCriticPolicy):
+    """:class:`MultiCriticPolicy` with SB3's ``NatureCNN`` features extractor (image observations)."""
+
+    def __init__(self, *args: Any, features_extractor_class: type[BaseFeaturesExtractor] = NatureCNN, **kwargs: Any):
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+
+
+class MultiCriticMultiInputPolicy(MultiCriticPolicy):
+    """:class:`MultiCriticPolicy` with SB3's ``CombinedExtractor`` (Dict observations)."""
+
+    def __init__(self, *args: Any, features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor, **kwargs: Any):
+        super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
+
+
+__all__ = ["CriticList", "EnsembleCritic", "MultiCriticCnnPolicy", "MultiCriticMultiInputPolicy", "MultiCriticPolicy"]

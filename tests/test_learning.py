@@ -1,0 +1,43 @@
+"""Each critic mode learns the toy env within a small budget, far beyond the noise of a random policy."""
+
+import numpy as np
+import pytest
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
+
+ENV_KWARGS = dict(n_agents=2, reward_scales=[4.0, 1.0])
+
+
+def _episode_returns(policy, n_episodes: int, seed: int) -> np.ndarray:
+    """Per-agent returns of ``policy(obs) -> action`` over ``n_episodes``."""
+    env = MultiAgentGoalEnv(**ENV_KWARGS)
+    env.action_space.seed(seed)
+    returns = []
+    for episode in range(n_episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        total, done = np.zeros(env.n_agents), False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(policy(obs, env))
+            total += info["reward_vector"]
+            done = terminated or truncated
+        returns.append(total)
+    return np.array(returns)
+
+
+@pytest.mark.parametrize("critic", ["single", "hybrid", "multi"])
+def test_each_mode_learns_the_toy_env(critic):
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=4, seed=0, env_kwargs=ENV_KWARGS)
+    model = MultiCriticPPO("MlpPolicy", env, critic=critic, n_steps=128, batch_size=128, seed=0)
+    model.learn(24_000)
+
+    n = 40
+    random_returns = _episode_returns(lambda obs, env: env.action_space.sample(), n, seed=1000).sum(axis=1)
+    trained_returns = _episode_returns(lambda obs, env: model.predict(obs, deterministic=True)[0], n, seed=1000).sum(axis=1)
+    noise = random_returns.std() / np.sqrt(n) + trained_returns.std() / np.sqrt(n)
+    improvement = trained_returns.mean() - random_returns.mean()
+    assert improvement > 8 * noise, f"{critic}: improvement {improvement:.1f} vs noise {noise:.2f}"
+    # Both agents learn, not only the dominant one (the random policy stays near its start).
+    per_agent_random = _episode_returns(lambda obs, env: env.action_space.sample(), n, seed=1000).mean(axis=0)
+    per_agent_trained = _episode_returns(lambda obs, env: model.predict(obs, deterministic=True)[0], n, seed=1000).mean(axis=0)
+    assert np.all(per_agent_trained > 0.5 * per_agent_random), (per_agent_trained, per_agent_random)

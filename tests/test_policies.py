@@ -1,0 +1,169 @@
+"""Critic modules, per-dimension log-probabilities and the observation/action spaces the policy supports."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.distributions import make_proba_distribution
+from stable_baselines3.common.env_util import make_vec_env
+from torch import nn
+
+from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
+from sb3_multicritic.common.distributions import log_prob_per_dim, n_action_dims
+from sb3_multicritic.common.policies import CriticList, EnsembleCritic
+
+
+def test_ensemble_critic_equals_independent_mlps():
+    th.manual_seed(0)
+    ensemble = EnsembleCritic(5, 7, [16, 8], nn.Tanh)
+    ensemble.reset_parameters(hidden_gain=np.sqrt(2), output_gain=1.0)
+    features = th.randn(11, 7)
+    out = ensemble(features)
+    assert out.shape == (11, 5)
+    for member in range(5):
+        hidden = features
+        for layer, (weight, bias) in enumerate(zip(ensemble.weights, ensemble.biases)):
+            hidden = hidden @ weight[member] + bias[member, 0]
+            if layer < len(ensemble.weights) - 1:
+                hidden = th.tanh(hidden)
+        th.testing.assert_close(out[:, member], hidden[:, 0])
+    # Orthogonal init per member: W^T W = gain^2 I on the smaller side.
+    first = ensemble.weights[0][2]
+    th.testing.assert_close(first @ first.T, 2.0 * th.eye(7), atol=1e-5, rtol=1e-5)
+
+
+def test_ensemble_members_train_independently():
+    ensemble = EnsembleCritic(3, 4, [8], nn.ReLU)
+    loss = ensemble(th.randn(6, 4))[:, 1].sum()
+    loss.backward()
+    grads = ensemble.weights[0].grad
+    assert grads[1].abs().sum() > 0 and grads[0].abs().sum() == 0 and grads[2].abs().sum() == 0
+
+
+def test_critic_list_has_one_network_per_architecture():
+    critics = CriticList(4, [[8], [16, 4]], nn.Tanh)
+    assert critics(th.randn(3, 4)).shape == (3, 2)
+    assert [len(critic) for critic in critics.critics] == [3, 5]
+
+
+@pytest.mark.parametrize(
+    ("critic", "critic_net_arch", "value_net_type"),
+    [("single", None, nn.Linear), ("hybrid", None, nn.Linear), ("multi", None, EnsembleCritic), ("multi", [[8], [16], [4, 4]], CriticList)],
+)
+def test_policy_critic_modes(critic, critic_net_arch, value_net_type):
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=3))
+    model = MultiCriticPPO("MlpPolicy", env, critic=critic, policy_kwargs=dict(critic_net_arch=critic_net_arch))
+    assert isinstance(model.policy.value_net, value_net_type)
+    values = model.policy.predict_values(th.as_tensor(env.reset()))
+    assert values.shape == (2, 1 if critic == "single" else 3)
+    if critic == "multi":
+        assert model.policy.mlp_extractor.latent_dim_vf == model.policy.features_dim  # critics sit on the features
+
+
+def test_multi_critic_mode_trains_each_critic_on_its_own_reward_only():
+    """A gradient of critic 0's value loss reaches no parameter of the other critics."""
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=1, env_kwargs=dict(n_agents=2))
+    model = MultiCriticPPO("MlpPolicy", env, critic="multi")
+    values = model.policy.predict_values(th.randn(5, 8))
+    values[:, 0].pow(2).mean().backward()
+    weights = model.policy.value_net.weights
+    assert all(w.grad[1].abs().sum() == 0 for w in weights) and all(w.grad[0].abs().sum() > 0 for w in weights)
+
+
+SPACES = {
+    "box": spaces.Box(-1, 1, (6,)),
+    "discrete": spaces.Discrete(4),
+    "multi_discrete": spaces.MultiDiscrete([3, 2, 4]),
+    "multi_binary": spaces.MultiBinary(5),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SPACES))
+def test_per_dim_log_prob_sums_to_the_joint_one(name):
+    space = SPACES[name]
+    space.seed(0)
+    distribution = make_proba_distribution(space)
+    latent = 8
+    net = distribution.proba_distribution_net(latent_dim=latent)
+    action_net = net[0] if isinstance(net, tuple) else net
+    logits = action_net(th.randn(10, latent))
+    if name == "box":
+        distribution.proba_distribution(logits, net[1])
+    else:
+        distribution.proba_distribution(logits)
+    actions = distribution.sample()
+    per_dim = log_prob_per_dim(distribution, actions)
+    assert per_dim.shape == (10, n_action_dims(space))
+    th.testing.assert_close(per_dim.sum(dim=1), distribution.log_prob(actions))
+
+
+@pytest.mark.parametrize("squash_output", [False, True])
+def test_per_dim_log_prob_with_gsde(squash_output):
+    distribution = make_proba_distribution(spaces.Box(-1, 1, (4,)), use_sde=True, dist_kwargs=dict(squash_output=squash_output))
+    action_net, log_std = distribution.proba_distribution_net(latent_dim=6)
+    distribution.sample_weights(log_std, batch_size=3)
+    latent = th.randn(3, 6)
+    distribution.proba_distribution(action_net(latent), log_std, latent)
+    actions = distribution.sample()
+    th.testing.assert_close(log_prob_per_dim(distribution, actions).sum(dim=1), distribution.log_prob(actions))
+
+
+@pytest.mark.parametrize("action_type", ["box", "multi_discrete", "multi_binary"])
+@pytest.mark.parametrize("ratio", ["joint", "per_agent", "per_dim"])
+def test_trains_on_every_action_space_and_ratio(action_type, ratio):
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=2, action_type=action_type))
+    model = MultiCriticPPO("MlpPolicy", env, critic="multi", ratio=ratio, n_steps=32, batch_size=32, n_epochs=2)
+    model.learn(64)
+    assert model.rollout_buffer.log_probs.shape[-1] == {"joint": 1, "per_agent": 2, "per_dim": n_action_dims(env.action_space)}[ratio]
+
+
+def test_use_sde_trains_with_per_dim_ratio():
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=2))
+    model = MultiCriticPPO("MlpPolicy", env, critic="multi", use_sde=True, n_steps=32, batch_size=32, n_epochs=1)
+    model.learn(64)
+    assert np.isfinite(model.logger.name_to_value["train/loss"])
+
+
+class DictObs(gym.ObservationWrapper):
+    """The toy env's observation split into a Dict of positions and goal vectors."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        n = env.unwrapped.n_agents
+        self.observation_space = spaces.Dict(
+            position=spaces.Box(-1, 1, (2 * n,), dtype=np.float32), to_goal=spaces.Box(-2, 2, (2 * n,), dtype=np.float32)
+        )
+
+    def observation(self, obs):
+        per_agent = obs.reshape(-1, 4)
+        return {"position": per_agent[:, :2].reshape(-1), "to_goal": per_agent[:, 2:].reshape(-1)}
+
+
+@pytest.mark.parametrize("critic", ["hybrid", "multi"])
+def test_dict_observations(critic):
+    from sb3_multicritic import MultiCriticDictRolloutBuffer
+
+    env = make_vec_env(lambda: DictObs(MultiAgentGoalEnv(n_agents=2)), n_envs=2)
+    model = MultiCriticPPO("MultiInputPolicy", env, critic=critic, n_steps=32, batch_size=32, n_epochs=1)
+    assert isinstance(model.rollout_buffer, MultiCriticDictRolloutBuffer)
+    model.learn(64)
+    assert model.predict(env.reset())[0].shape == (2, 4)
+
+
+def test_cnn_policy():
+    class ImageObs(gym.ObservationWrapper):
+        def __init__(self, env):
+            super().__init__(env)
+            self.observation_space = spaces.Box(0, 255, (36, 36, 1), dtype=np.uint8)
+
+        def observation(self, obs):
+            image = np.zeros((36, 36, 1), dtype=np.uint8)
+            cells = np.clip(((obs.reshape(-1, 4)[:, :2] + 1) * 17).astype(int), 0, 35)
+            image[cells[:, 0], cells[:, 1]] = 255
+            return image
+
+    env = make_vec_env(lambda: ImageObs(MultiAgentGoalEnv(n_agents=2)), n_envs=1)
+    model = MultiCriticPPO("CnnPolicy", env, critic="multi", n_steps=16, batch_size=16, n_epochs=1)
+    model.learn(16)
+    assert model.policy.predict_values(model.policy.obs_to_tensor(env.reset())[0]).shape == (1, 2)
