@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
+from test_policies import member_grad_norms
 
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
 
@@ -51,8 +52,8 @@ def test_dead_agent_dims_and_critic_get_no_gradient(ratio):
     action_grad = model.policy.action_net.weight.grad
     assert action_grad[:2].abs().sum() > 0, "the living agent's dims must be trained"
     assert action_grad[2:].abs().sum() == 0, "the dead agent's dims must not be trained"
-    critic_grads = [w.grad for w in model.policy.value_net.weights]
-    assert all(g[0].abs().sum() > 0 for g in critic_grads) and all(g[1].abs().sum() == 0 for g in critic_grads)
+    assert all(norm > 0 for norm in member_grad_norms(model.policy.value_net, 0))
+    assert all(norm == 0 for norm in member_grad_norms(model.policy.value_net, 1))
     assert parts["critic_losses"][1] == 0
 
 

@@ -14,31 +14,43 @@ from sb3_multicritic.common.distributions import log_prob_per_dim, n_action_dims
 from sb3_multicritic.common.policies import CriticList, EnsembleCritic
 
 
-def test_ensemble_critic_equals_independent_mlps():
+@pytest.mark.parametrize("net_arch", [[16, 8], [16], [], [8, 8, 8]])
+def test_ensemble_critic_equals_independent_mlps(net_arch):
     th.manual_seed(0)
-    ensemble = EnsembleCritic(5, 7, [16, 8], nn.Tanh)
+    ensemble = EnsembleCritic(5, 7, net_arch, nn.Tanh)
     ensemble.reset_parameters(hidden_gain=np.sqrt(2), output_gain=1.0)
     features = th.randn(11, 7)
     out = ensemble(features)
     assert out.shape == (11, 5)
     for member in range(5):
         hidden = features
-        for layer, (weight, bias) in enumerate(zip(ensemble.weights, ensemble.biases)):
-            hidden = hidden @ weight[member] + bias[member, 0]
-            if layer < len(ensemble.weights) - 1:
+        layers = ensemble.member_layers(member)
+        for index, (weight, bias) in enumerate(layers):
+            hidden = hidden @ weight + bias
+            if index < len(layers) - 1:
                 hidden = th.tanh(hidden)
         th.testing.assert_close(out[:, member], hidden[:, 0])
-    # Orthogonal init per member: W^T W = gain^2 I on the smaller side.
-    first = ensemble.weights[0][2]
-    th.testing.assert_close(first @ first.T, 2.0 * th.eye(7), atol=1e-5, rtol=1e-5)
+    if net_arch:  # orthogonal init per member: W W^T = gain^2 I on the smaller side
+        first = ensemble.member_layers(2)[0][0]
+        th.testing.assert_close(first @ first.T, 2.0 * th.eye(7), atol=1e-5, rtol=1e-5)
+    last = ensemble.member_layers(1)[-1][0]
+    assert last.norm().item() == pytest.approx(1.0, rel=1e-5)
+
+
+def member_grad_norms(ensemble: EnsembleCritic, member: int) -> list[float]:
+    """Gradient norm of each layer's weight of one member of the ensemble."""
+    return [
+        *(weight.grad[member].norm().item() for weight in ensemble.weights),
+        ensemble.output_weight.grad[member].norm().item(),
+    ]
 
 
 def test_ensemble_members_train_independently():
-    ensemble = EnsembleCritic(3, 4, [8], nn.ReLU)
-    loss = ensemble(th.randn(6, 4))[:, 1].sum()
-    loss.backward()
-    grads = ensemble.weights[0].grad
-    assert grads[1].abs().sum() > 0 and grads[0].abs().sum() == 0 and grads[2].abs().sum() == 0
+    ensemble = EnsembleCritic(3, 4, [8, 8], nn.ReLU)
+    ensemble(th.randn(6, 4))[:, 1].sum().backward()
+    for member in range(3):
+        norms = member_grad_norms(ensemble, member)
+        assert all((norm > 0) == (member == 1) for norm in norms), (member, norms)
 
 
 def test_critic_list_has_one_network_per_architecture():
@@ -67,8 +79,8 @@ def test_multi_critic_mode_trains_each_critic_on_its_own_reward_only():
     model = MultiCriticPPO("MlpPolicy", env, critic="multi")
     values = model.policy.predict_values(th.randn(5, 8))
     values[:, 0].pow(2).mean().backward()
-    weights = model.policy.value_net.weights
-    assert all(w.grad[1].abs().sum() == 0 for w in weights) and all(w.grad[0].abs().sum() > 0 for w in weights)
+    assert all(norm > 0 for norm in member_grad_norms(model.policy.value_net, 0))
+    assert all(norm == 0 for norm in member_grad_norms(model.policy.value_net, 1))
 
 
 SPACES = {

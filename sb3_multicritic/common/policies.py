@@ -25,8 +25,9 @@ class EnsembleCritic(nn.Module):
     """
     ``n_critics`` MLP value networks with the same architecture, evaluated as one batched ensemble.
 
-    Weights are stacked along a leading member axis so that a forward pass costs one matmul for the
-    first layer and one batched matmul (``baddbmm``) for each further layer, whatever ``n_critics`` is.
+    Hidden layers are stacked ``(n_critics, h_in, h_out)`` weights, one ``baddbmm`` each (the shared input is
+    broadcast, not copied); the output layer, one value per member, is a multiply-and-sum. A forward pass costs
+    one set of kernels whatever ``n_critics`` is, instead of a Python loop over modules.
 
     :param n_critics: number of value networks
     :param input_dim: size of the (shared) input features
@@ -37,11 +38,25 @@ class EnsembleCritic(nn.Module):
     def __init__(self, n_critics: int, input_dim: int, net_arch: Sequence[int], activation_fn: type[nn.Module]):
         super().__init__()
         self.n_critics = n_critics
-        dims = [input_dim, *net_arch, 1]
+        self.net_arch = list(net_arch)
+        self.activation = activation_fn()
+        dims = [input_dim, *self.net_arch]
         self.weights = nn.ParameterList([nn.Parameter(th.empty(n_critics, d_in, d_out)) for d_in, d_out in zip(dims, dims[1:])])
         self.biases = nn.ParameterList([nn.Parameter(th.empty(n_critics, 1, d_out)) for d_out in dims[1:]])
-        self.activation = activation_fn()
+        self.output_weight = nn.Parameter(th.empty(n_critics, dims[-1]))
+        self.output_bias = nn.Parameter(th.empty(n_critics))
         self.reset_parameters()
+
+    def member_layers(self, member: int) -> list[tuple[th.Tensor, th.Tensor]]:
+        """
+        The (weight, bias) of each layer of one member, as views of the stacked parameters.
+
+        :param member: index of the critic
+        :return: per layer a weight of shape (in, out) and a bias of shape (out,)
+        """
+        layers = [(weight[member], bias[member, 0]) for weight, bias in zip(self.weights, self.biases)]
+        layers.append((self.output_weight[member].unsqueeze(1), self.output_bias[member : member + 1]))
+        return layers
 
     def reset_parameters(self, hidden_gain: float | None = None, output_gain: float | None = None) -> None:
         """
@@ -50,31 +65,30 @@ class EnsembleCritic(nn.Module):
         :param hidden_gain: orthogonal gain of the hidden layers (None: PyTorch's default init)
         :param output_gain: orthogonal gain of the output layer
         """
-        n_layers = len(self.weights)
-        for layer, (weight, bias) in enumerate(zip(self.weights, self.biases)):
-            gain = output_gain if layer == n_layers - 1 else hidden_gain
+        with th.no_grad():
             for member in range(self.n_critics):
-                if gain is None:
-                    bound = 1.0 / np.sqrt(weight.shape[1])
-                    nn.init.uniform_(weight.data[member], -bound, bound)
-                    nn.init.uniform_(bias.data[member], -bound, bound)
-                else:
-                    nn.init.orthogonal_(weight.data[member], gain=gain)
-                    bias.data[member].fill_(0.0)
+                layers = self.member_layers(member)
+                for index, (weight, bias) in enumerate(layers):
+                    gain = output_gain if index == len(layers) - 1 else hidden_gain
+                    if gain is None:
+                        bound = 1.0 / np.sqrt(weight.shape[0])
+                        weight.uniform_(-bound, bound)
+                        bias.uniform_(-bound, bound)
+                    else:
+                        # Orthogonal like nn.Linear's (out, in) weight, written through the view.
+                        weight.copy_(nn.init.orthogonal_(th.empty(weight.shape[1], weight.shape[0]), gain=gain).T)
+                        bias.zero_()
 
     def forward(self, features: th.Tensor) -> th.Tensor:
         """
         :param features: (batch, input_dim)
         :return: values of shape (batch, n_critics)
         """
-        first_w, first_b = self.weights[0], self.biases[0]
-        k, d_in, d_out = first_w.shape
-        # The input is shared: one matmul against all members' first layers at once.
-        hidden = (features @ first_w.permute(1, 0, 2).reshape(d_in, k * d_out)).reshape(-1, k, d_out).transpose(0, 1)
-        hidden = hidden + first_b
-        for weight, bias in zip(self.weights[1:], self.biases[1:]):
-            hidden = th.baddbmm(bias, self.activation(hidden), weight)
-        return hidden.squeeze(-1).transpose(0, 1)
+        hidden = features.expand(self.n_critics, *features.shape)  # (k, batch, input_dim), a view
+        for weight, bias in zip(self.weights, self.biases):
+            hidden = self.activation(th.baddbmm(bias, hidden, weight))
+        values = (hidden * self.output_weight.unsqueeze(1)).sum(dim=-1)  # (k, batch)
+        return values.transpose(0, 1) + self.output_bias
 
 
 class CriticList(nn.Module):

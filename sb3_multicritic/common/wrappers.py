@@ -33,6 +33,17 @@ def reward_vectors_from_infos(infos: Sequence[dict[str, Any]], reward_key: str, 
     :return: array of shape (n_envs, n_critics)
     :raises ValueError: a vector is missing, has another length, or holds NaN or inf
     """
+    try:
+        vectors = np.array([info[reward_key] for info in infos], dtype=np.float32)
+    except (KeyError, ValueError):
+        vectors = None  # a missing key or ragged lengths: find which env, below
+    if vectors is not None and vectors.shape == (len(infos), n_critics) and np.isfinite(vectors).all():
+        return vectors
+    return _explain_bad_reward_vectors(infos, reward_key, n_critics)
+
+
+def _explain_bad_reward_vectors(infos: Sequence[dict[str, Any]], reward_key: str, n_critics: int) -> np.ndarray:
+    """The slow path of :func:`reward_vectors_from_infos`: one env at a time, with the fallback key."""
     rows = []
     for env_idx, info in enumerate(infos):
         vector = find_reward_vector(info, reward_key)
@@ -51,6 +62,18 @@ def reward_vectors_from_infos(infos: Sequence[dict[str, Any]], reward_key: str, 
             raise ValueError(f"Env {env_idx} returned info[{reward_key!r}] = {vector.tolist()}: NaN or inf in the reward vector")
         rows.append(vector)
     return np.stack(rows)
+
+
+def alive_from_infos(infos: Sequence[dict[str, Any]], n_agents: int) -> np.ndarray:
+    """
+    The alive masks of one vectorized step, shape (n_envs, n_agents); see :func:`alive_from_info`.
+
+    :param infos: one info dict per env
+    :param n_agents: number of components
+    """
+    if all("alive" not in info for info in infos):
+        return np.ones((len(infos), n_agents), dtype=bool)
+    return np.stack([alive_from_info(info, n_agents) for info in infos])
 
 
 def alive_from_info(info: dict[str, Any], n_agents: int) -> np.ndarray:

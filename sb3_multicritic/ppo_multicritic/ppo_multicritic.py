@@ -21,7 +21,7 @@ from sb3_multicritic.common.buffers import MultiCriticDictRolloutBuffer, MultiCr
 from sb3_multicritic.common.distributions import log_prob_per_dim, n_action_dims
 from sb3_multicritic.common.metrics import similarity
 from sb3_multicritic.common.policies import CRITIC_MODES, MultiCriticPolicy
-from sb3_multicritic.common.wrappers import alive_from_info, find_reward_vector, reward_vectors_from_infos
+from sb3_multicritic.common.wrappers import alive_from_info, alive_from_infos, find_reward_vector, reward_vectors_from_infos
 from sb3_multicritic.ppo_multicritic.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
 SelfMultiCriticPPO = TypeVar("SelfMultiCriticPPO", bound="MultiCriticPPO")
@@ -311,7 +311,7 @@ class MultiCriticPPO(PPO):
         while isinstance(venv, VecEnvWrapper):
             venv = venv.venv
         k = int(self.n_critics)  # type: ignore[arg-type]
-        self._last_alive = np.stack([alive_from_info(info or {}, k) for info in venv.reset_infos])  # type: ignore[union-attr]
+        self._last_alive = alive_from_infos([info or {} for info in venv.reset_infos], k)  # type: ignore[union-attr]
         self._episode_vector_returns = np.zeros((self.n_envs, k), dtype=np.float64)
 
     def _setup_learn(self, total_timesteps: int, callback: Any = None, reset_num_timesteps: bool = True, *args: Any, **kwargs: Any):
@@ -386,7 +386,7 @@ class MultiCriticPPO(PPO):
             else:
                 vectors = reward_vectors_from_infos(infos, self.reward_key, k)
                 step_rewards = vectors.copy()
-            info_alive = np.stack([alive_from_info(info, k) for info in infos])
+            info_alive = alive_from_infos(infos, k)
             agent_ended = self._last_alive & ~info_alive
             if self.critic == "single":
                 component_dones = dones.reshape(-1, 1)

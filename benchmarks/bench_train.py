@@ -1,0 +1,87 @@
+"""Training throughput: SB3 PPO vs MultiCriticPPO (single, hybrid, multi) side by side, for k agents.
+
+Every run trains from scratch on the toy k-agent env with the same settings, in this one process with one
+torch thread; runs are interleaved (each repeat runs every configuration once) and the table reports the
+median steps/s and its ratio to PPO's median for the same k. Writes ``benchmarks/results/bench_train.json``.
+
+    python benchmarks/bench_train.py [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384]
+"""
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch as th
+from rich.console import Console
+from rich.table import Table
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
+
+ALGOS = {
+    "PPO (SB3)": (PPO, {}),
+    "single": (MultiCriticPPO, dict(critic="single")),
+    "hybrid": (MultiCriticPPO, dict(critic="hybrid")),
+    "multi": (MultiCriticPPO, dict(critic="multi")),
+}
+SETTINGS = dict(n_steps=2048, batch_size=64, n_epochs=10)  # SB3 PPO defaults
+N_ENVS = 8
+
+
+def steps_per_second(algo_class, algo_kwargs: dict, n_agents: int, timesteps: int, seed: int) -> float:
+    """Steps/s of one ``learn(timesteps)`` from a fresh model (model construction excluded)."""
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=N_ENVS, seed=seed, env_kwargs=dict(n_agents=n_agents))
+    model = algo_class("MlpPolicy", env, seed=seed, **SETTINGS, **algo_kwargs)
+    start = time.perf_counter()
+    model.learn(timesteps)
+    elapsed = time.perf_counter() - start
+    env.close()
+    return model.num_timesteps / elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--agents", type=int, nargs="+", default=[2, 4, 8, 14])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--timesteps", type=int, default=16384)
+    parser.add_argument("--output", type=Path, default=Path(__file__).parent / "results" / "bench_train.json")
+    args = parser.parse_args()
+    th.set_num_threads(1)
+
+    samples: dict[tuple[int, str], list[float]] = {(k, name): [] for k in args.agents for name in ALGOS}
+    for repeat in range(args.repeats):
+        for k in args.agents:
+            for name, (algo_class, algo_kwargs) in ALGOS.items():
+                samples[(k, name)].append(steps_per_second(algo_class, algo_kwargs, k, args.timesteps, seed=repeat))
+
+    table = Table(title=f"Training steps/s, toy env, {N_ENVS} envs, {SETTINGS}, median of {args.repeats}")
+    table.add_column("k agents", justify="right")
+    for name in ALGOS:
+        table.add_column(f"{name} steps/s", justify="right")
+    for name in list(ALGOS)[1:]:
+        table.add_column(f"{name} / PPO", justify="right")
+    rows = []
+    for k in args.agents:
+        medians = {name: float(np.median(samples[(k, name)])) for name in ALGOS}
+        ratios = {name: medians[name] / medians["PPO (SB3)"] for name in list(ALGOS)[1:]}
+        rows.append(dict(n_agents=k, median_steps_per_s=medians, ratio_to_ppo=ratios,
+                         samples={name: samples[(k, name)] for name in ALGOS}))
+        table.add_row(str(k), *(f"{medians[name]:,.0f}" for name in ALGOS), *(f"{ratios[name]:.2f}x" for name in ratios))
+    Console().print(table)
+
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    result = dict(
+        settings=dict(SETTINGS, n_envs=N_ENVS, timesteps=args.timesteps, repeats=args.repeats, torch_threads=1),
+        machine=dict(processor=platform.processor() or platform.machine(), python=platform.python_version(), torch=th.__version__),
+        rows=rows,
+    )
+    args.output.write_text(json.dumps(result, indent=2))
+    print(f"wrote {args.output}")
+
+
+if __name__ == "__main__":
+    main()
