@@ -1,0 +1,19 @@
+"""PyBullet quadcopter environments of multi-critic policy optimization; importing registers the ids."""
+
+import gymnasium as gym
+
+from quad_envs.fleet_env import ACTION_MODELS, COLLISION_MODES, QuadFleetEnv
+from quad_envs.hover import QuadHoverEnv
+from quad_envs.model import QuadrotorModel
+from quad_envs.navigation import MultiQuadNavEnv
+from quad_envs.wind import WIND_MODES
+
+ENV_IDS = {
+    "quad_envs/QuadHover-v0": "quad_envs.hover:QuadHoverEnv",
+    "quad_envs/MultiQuadNav-v0": "quad_envs.navigation:MultiQuadNavEnv",
+}
+for _env_id, _entry_point in ENV_IDS.items():
+    if _env_id not in gym.registry:
+        gym.register(_env_id, entry_point=_entry_point)
+
+__all__ = ["ACTION_MODELS", "COLLISION_MODES", "ENV_IDS", "WIND_MODES", "MultiQuadNavEnv", "QuadFleetEnv", "QuadHoverEnv", "QuadrotorModel"]

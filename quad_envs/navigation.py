@@ -1,0 +1,90 @@
+"""Target navigation with collision avoidance for a fleet of quadcopters."""
+
+from typing import Any
+
+import numpy as np
+
+from quad_envs.fleet_env import QuadFleetEnv
+
+
+def draw_separated(rng: np.random.Generator, n: int, low: np.ndarray, high: np.ndarray, separation: float) -> np.ndarray:
+    """
+    ``n`` points uniform in the box [low, high] and at least ``separation`` apart (rejection sampling).
+
+    :raises ValueError: when the box cannot hold ``n`` points that far apart
+    """
+    points = np.empty((0, 3))
+    for _ in range(n):
+        for _attempt in range(200):
+            candidate = rng.uniform(low, high)
+            if len(points) == 0 or np.min(np.linalg.norm(points - candidate, axis=1)) >= separation:
+                points = np.vstack([points, candidate])
+                break
+        else:
+            raise ValueError(
+                f"Cannot place {n} drones at least {separation:.2f} m apart in the box {low.tolist()}..{high.tolist()}: "
+                "enlarge arena_half_width or lower safety_radius"
+            )
+    return points
+
+
+class MultiQuadNavEnv(QuadFleetEnv):
+    """
+    ## Description
+    ``n_drones`` Crazyflie-class quadrotors (PyBullet, 240 Hz physics) must each fly to their own target
+    without colliding. Starts and targets are drawn per episode, at least ``2 safety_radius + 0.1`` m apart.
+    One joint action controls the fleet; each drone's reward is its own (the reward vector).
+
+    ## Action Space
+    ``Box(-1, 1, (n_drones * d,))``, drone i's slice is ``[i d, (i + 1) d)``.
+    ``action_model="direction"`` (d = 3): a velocity command (times ``max_speed`` m/s) tracked by the onboard
+    controller; zero holds position. ``"motor"`` (d = 4): rotor commands, -1 off, +1 full thrust.
+
+    ## Observation Space
+    ``Box(-1, 1, (15 n_drones,), float32)``: per drone its position, velocity, roll/pitch/yaw, angular rate and
+    the vector to its target, each normalized by the arena size or a fixed scale and clipped. Removed or
+    not-yet-joined drones have zero slots.
+
+    ## Rewards
+    Per drone (each term also in ``info["reward_<term>"]``): ``progress`` 10 x the decrease of the distance to
+    its target; ``target`` +1 per step within ``target_radius`` (0.15 m); ``collision`` -10; ``crash`` -10;
+    ``attitude`` -0.1 tilt^2. The scalar reward is the sum over drones; the vector is ``info["reward_vector"]``.
+
+    ## Episode End
+    Terminated on a collision (sphere model: two drones closer than ``2 safety_radius``; and/or Bullet
+    contacts) or a crash (ground, out of the arena, flipped, non-finite state). With
+    ``collision_mode="remove"`` the drones involved are removed instead (``info["alive"]``) and the episode
+    terminates when none is left. Truncated after ``episode_seconds``. ``info["is_success"]`` at the end: every
+    remaining drone at its target and no collision.
+
+    ## Arguments
+    ``n_drones`` (>= 1), ``action_model`` ("direction" | "motor"), ``physics_hz`` (240) and ``control_hz`` (30,
+    a divisor of ``physics_hz``), ``episode_seconds`` (8), ``wind`` ("none" | "constant" | "gusts" |
+    "turbulence") and ``wind_strength`` (m/s), ``drag_coefficient`` (kg/s, airspeed drag), ``collision_mode``
+    ("end" | "remove"), ``collision_model`` ("sphere" | "bullet" | "both"), ``safety_radius`` (m),
+    ``join_steps`` (per drone, the step it joins at; 0 = from the start), ``arena_half_width`` (m, default
+    1 + 0.25 sqrt(n)), ``arena_height`` (m), ``max_speed`` (m/s), ``render_mode``, ``render_size``.
+
+    ## Version History
+    * v0: initial version
+    """
+
+    def _draw_starts_and_targets(self) -> tuple[np.ndarray, np.ndarray]:
+        margin = 0.3
+        low = np.array([-self.arena_half_width + margin, -self.arena_half_width + margin, 0.5])
+        high = np.array([self.arena_half_width - margin, self.arena_half_width - margin, min(1.5, self.arena_height - margin)])
+        separation = 2.0 * self.safety_radius + 0.1
+        starts = draw_separated(self.np_random, self.n_drones, low, high, separation)
+        targets = draw_separated(self.np_random, self.n_drones, low, high, separation)
+        return starts, targets
+
+    def _reward_terms(self, previous_pos: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, Any]:
+        previous = np.linalg.norm(self.targets - previous_pos, axis=1)
+        current = np.linalg.norm(self.targets - self.positions, axis=1)
+        return {
+            "progress": 10.0 * (previous - current),
+            "target": (current < self.target_radius).astype(float),
+            "collision": -10.0 * events["collided"],
+            "crash": -10.0 * events["crashed"],
+            "attitude": -0.1 * self._tilt() ** 2,
+        }
