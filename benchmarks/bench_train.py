@@ -1,10 +1,12 @@
 """Training throughput: SB3 PPO vs MultiCriticPPO (single, hybrid, multi) side by side, for k agents.
 
-Every run trains from scratch on the toy k-agent env with the same settings, in this one process with one
-torch thread; runs are interleaved (each repeat runs every configuration once) and the table reports the
-median steps/s and its ratio to PPO's median for the same k. Writes ``benchmarks/results/bench_train.json``.
+Every run trains from scratch with the same settings (SB3's PPO defaults, 8 envs), in this one process with
+one torch thread; runs are interleaved (each repeat runs every configuration once) and the table reports the
+median steps/s and its ratio to PPO's median for the same k. ``--env toy`` (default) is the PyBullet-free k-agent
+env, nearly free to step, so the table shows the algorithms' own cost; ``--env quad`` is
+``quad_envs/MultiQuadNav-v0`` with k drones. Writes ``benchmarks/results/bench_train_<env>.json``.
 
-    python benchmarks/bench_train.py [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384]
+    python benchmarks/bench_train.py [--env toy] [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384]
 """
 
 import argparse
@@ -20,6 +22,7 @@ from rich.table import Table
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
+from quad_envs import MultiQuadNavEnv
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
 
 ALGOS = {
@@ -32,9 +35,16 @@ SETTINGS = dict(n_steps=2048, batch_size=64, n_epochs=10)  # SB3 PPO defaults
 N_ENVS = 8
 
 
-def steps_per_second(algo_class, algo_kwargs: dict, n_agents: int, timesteps: int, seed: int) -> float:
+def make_env(name: str, n_agents: int, seed: int):
+    """The toy env with ``n_agents`` agents, or the quadcopter navigation env with as many drones."""
+    if name == "toy":
+        return make_vec_env(MultiAgentGoalEnv, n_envs=N_ENVS, seed=seed, env_kwargs=dict(n_agents=n_agents))
+    return make_vec_env(MultiQuadNavEnv, n_envs=N_ENVS, seed=seed, env_kwargs=dict(n_drones=n_agents))
+
+
+def steps_per_second(env_name: str, algo_class, algo_kwargs: dict, n_agents: int, timesteps: int, seed: int) -> float:
     """Steps/s of one ``learn(timesteps)`` from a fresh model (model construction excluded)."""
-    env = make_vec_env(MultiAgentGoalEnv, n_envs=N_ENVS, seed=seed, env_kwargs=dict(n_agents=n_agents))
+    env = make_env(env_name, n_agents, seed)
     model = algo_class("MlpPolicy", env, seed=seed, **SETTINGS, **algo_kwargs)
     start = time.perf_counter()
     model.learn(timesteps)
@@ -45,20 +55,22 @@ def steps_per_second(algo_class, algo_kwargs: dict, n_agents: int, timesteps: in
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", choices=["toy", "quad"], default="toy")
     parser.add_argument("--agents", type=int, nargs="+", default=[2, 4, 8, 14])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--timesteps", type=int, default=16384)
-    parser.add_argument("--output", type=Path, default=Path(__file__).parent / "results" / "bench_train.json")
+    parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
+    output = args.output or Path(__file__).parent / "results" / f"bench_train_{args.env}.json"
     th.set_num_threads(1)
 
     samples: dict[tuple[int, str], list[float]] = {(k, name): [] for k in args.agents for name in ALGOS}
     for repeat in range(args.repeats):
         for k in args.agents:
             for name, (algo_class, algo_kwargs) in ALGOS.items():
-                samples[(k, name)].append(steps_per_second(algo_class, algo_kwargs, k, args.timesteps, seed=repeat))
+                samples[(k, name)].append(steps_per_second(args.env, algo_class, algo_kwargs, k, args.timesteps, seed=repeat))
 
-    table = Table(title=f"Training steps/s, toy env, {N_ENVS} envs, {SETTINGS}, median of {args.repeats}")
+    table = Table(title=f"Training steps/s, {args.env} env, {N_ENVS} envs, {SETTINGS}, median of {args.repeats}")
     table.add_column("k agents", justify="right")
     for name in ALGOS:
         table.add_column(f"{name} steps/s", justify="right")
@@ -73,14 +85,14 @@ def main() -> None:
         table.add_row(str(k), *(f"{medians[name]:,.0f}" for name in ALGOS), *(f"{ratios[name]:.2f}x" for name in ratios))
     Console().print(table)
 
-    args.output.parent.mkdir(parents=True, exist_ok=True)
+    output.parent.mkdir(parents=True, exist_ok=True)
     result = dict(
-        settings=dict(SETTINGS, n_envs=N_ENVS, timesteps=args.timesteps, repeats=args.repeats, torch_threads=1),
+        settings=dict(SETTINGS, env=args.env, n_envs=N_ENVS, timesteps=args.timesteps, repeats=args.repeats, torch_threads=1),
         machine=dict(processor=platform.processor() or platform.machine(), python=platform.python_version(), torch=th.__version__),
         rows=rows,
     )
-    args.output.write_text(json.dumps(result, indent=2))
-    print(f"wrote {args.output}")
+    output.write_text(json.dumps(result, indent=2))
+    print(f"wrote {output}")
 
 
 if __name__ == "__main__":

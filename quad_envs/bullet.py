@@ -1,5 +1,6 @@
 """The Bullet world of a fleet: one client, bodies created once and reset by moving them."""
 
+import itertools
 import numpy as np
 import pybullet as p
 
@@ -89,14 +90,16 @@ class BulletFleet:
         :return: array of shape (n, 13)
         """
         get_pose, get_velocity, cid, bodies = p.getBasePositionAndOrientation, p.getBaseVelocity, self.client, self.bodies
-        rows = [(*pose[0], *pose[1], *vel[0], *vel[1]) for pose, vel in
-                ((get_pose(bodies[i], cid), get_velocity(bodies[i], cid)) for i in active)]
+        rows = []
+        for i in active:
+            rows += get_pose(bodies[i], cid)
+            rows += get_velocity(bodies[i], cid)
+        flat = np.fromiter(itertools.chain.from_iterable(rows), float, 13 * len(active)).reshape(-1, 13)
         if len(active) == self.n_drones:
-            return np.array(rows)
+            return flat
         state = np.zeros((self.n_drones, 13))
         state[:, 6] = 1.0
-        if rows:
-            state[active] = rows
+        state[active] = flat
         return state
 
     def contacts(self) -> tuple[set[tuple[int, int]], set[int]]:

@@ -5,21 +5,34 @@ import numpy as np
 from quad_envs.model import QuadrotorModel
 
 
+def _quadratic_form() -> np.ndarray:
+    """(16, 9) matrix C with R(q).flat = (q q^T).flat @ C + [1, 0, 0, 0, 1, 0, 0, 0, 1] for unit xyzw q."""
+    c = np.zeros((4, 4, 3, 3))
+    x, y, z, w = range(4)
+    for (a, b), (i, j), factor in [
+        ((y, y), (0, 0), -2), ((z, z), (0, 0), -2), ((x, y), (0, 1), 2), ((w, z), (0, 1), -2),
+        ((x, z), (0, 2), 2), ((w, y), (0, 2), 2), ((x, y), (1, 0), 2), ((w, z), (1, 0), 2),
+        ((x, x), (1, 1), -2), ((z, z), (1, 1), -2), ((y, z), (1, 2), 2), ((w, x), (1, 2), -2),
+        ((x, z), (2, 0), 2), ((w, y), (2, 0), -2), ((y, z), (2, 1), 2), ((w, x), (2, 1), 2),
+        ((x, x), (2, 2), -2), ((y, y), (2, 2), -2),
+    ]:
+        c[a, b, i, j] += factor
+    return c.reshape(16, 9)
+
+
+_ROTATION_FORM = _quadratic_form()
+_IDENTITY_FLAT = np.eye(3).reshape(9)
+
+
 def rotation_matrices(quaternions: np.ndarray) -> np.ndarray:
     """
-    Rotation matrices (body to world) of xyzw quaternions.
+    Rotation matrices (body to world) of unit xyzw quaternions.
 
     :param quaternions: (n, 4)
     :return: (n, 3, 3)
     """
-    x, y, z, w = quaternions[:, 0], quaternions[:, 1], quaternions[:, 2], quaternions[:, 3]
-    xx, yy, zz, xy, xz, yz, wx, wy, wz = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
-    return np.stack(
-        [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
-         2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
-         2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)],
-        axis=1,
-    ).reshape(-1, 3, 3)
+    outer = (quaternions[:, :, None] * quaternions[:, None, :]).reshape(-1, 16)
+    return (outer @ _ROTATION_FORM + _IDENTITY_FLAT).reshape(-1, 3, 3)
 
 
 _VEE_ROWS, _VEE_COLS = np.array([2, 0, 1]), np.array([1, 2, 0])
@@ -49,6 +62,7 @@ class VelocityController:
         self.k_attitude, self.k_rate = 400.0, 36.0  # attitude loop: ~20 rad/s, damping 0.9 (per unit inertia)
         self.max_reference_error = 0.3  # m: the reference never runs further ahead than this
         self.inertia = np.asarray(model.inertia)
+        self._mixer = model.allocation_inverse.T
         self._torque_gains = (-0.5 * self.k_attitude * self.inertia, -self.k_rate * self.inertia)
         self.reference = np.zeros((n_drones, 3))
         self.force = np.zeros((n_drones, 3))
@@ -65,29 +79,35 @@ class VelocityController:
         """
         The outer loop: desired thrust vector and attitude for the next ``dt``.
 
-        :param command: (n, 3) velocity commands in [-1, 1] (times ``max_speed``)
+        :param command: (n, 3) velocity commands in [-1, 1] (times ``max_speed``), already clipped
         :param dt: control period, s
         :param pos: (n, 3) positions
         :param vel: (n, 3) world-frame velocities
         """
         g = self.model.gravity
-        velocity_ref = self.max_speed * np.clip(command, -1.0, 1.0)
-        self.reference += velocity_ref * dt
-        error = self.reference - pos
-        distance = np.linalg.norm(error, axis=1, keepdims=True)
+        velocity_ref = self.max_speed * command
+        error = self.reference + velocity_ref * dt - pos
+        distance = np.sqrt((error**2).sum(axis=1, keepdims=True))
         error *= np.minimum(1.0, self.max_reference_error / np.maximum(distance, 1e-9))
         self.reference = pos + error
 
         accel = self.kp * error + self.kv * (velocity_ref - vel)
-        horizontal = np.linalg.norm(accel[:, :2], axis=1, keepdims=True)
+        horizontal = np.sqrt((accel[:, :2] ** 2).sum(axis=1, keepdims=True))
         accel[:, :2] *= np.minimum(1.0, g * np.tan(self.max_tilt) / np.maximum(horizontal, 1e-9))
-        accel[:, 2] = np.clip(accel[:, 2], -0.6 * g, (self.model.thrust_to_weight * np.cos(self.max_tilt) - 1.0) * g)
+        accel[:, 2] = np.minimum(np.maximum(accel[:, 2], -0.6 * g), (self.model.thrust_to_weight * np.cos(self.max_tilt) - 1.0) * g)
         self.force = self.model.mass * (accel + np.array([0.0, 0.0, g]))
 
-        b3 = self.force / np.linalg.norm(self.force, axis=1, keepdims=True)
-        b2 = np.cross(b3, np.array([1.0, 0.0, 0.0]))
-        b2 /= np.linalg.norm(b2, axis=1, keepdims=True)
-        self.attitude = np.stack([np.cross(b2, b3), b2, b3], axis=-1)
+        # Desired attitude: body z along the force, zero yaw (body x in the world x-z plane).
+        b3 = self.force / np.sqrt((self.force**2).sum(axis=1, keepdims=True))
+        b2 = np.zeros_like(b3)  # b3 x world x
+        b2[:, 1], b2[:, 2] = b3[:, 2], -b3[:, 1]
+        b2 /= np.sqrt((b2**2).sum(axis=1, keepdims=True))
+        attitude = np.empty((len(b3), 3, 3))
+        attitude[:, 0, 0] = b2[:, 1] * b3[:, 2] - b2[:, 2] * b3[:, 1]  # b1 = b2 x b3 (b2 has no x part)
+        attitude[:, 1, 0] = b2[:, 2] * b3[:, 0]
+        attitude[:, 2, 0] = -b2[:, 1] * b3[:, 0]
+        attitude[:, :, 1], attitude[:, :, 2] = b2, b3
+        self.attitude = attitude
 
     def rotor_thrusts(self, rot: np.ndarray, ang_vel: np.ndarray) -> np.ndarray:
         """
@@ -103,4 +123,4 @@ class VelocityController:
         err_rot = relative[:, _VEE_ROWS, _VEE_COLS] - relative[:, _VEE_COLS, _VEE_ROWS]  # twice vee(R_d^T R - R^T R_d)/2
         rate_body = (ang_vel[:, None, :] @ rot)[:, 0]
         wrench[:, 1:] = self._torque_gains[0] * err_rot + self._torque_gains[1] * rate_body
-        return np.clip(wrench @ self.model.allocation_inverse.T, 0.0, self.model.max_rotor_thrust)
+        return np.minimum(np.maximum(wrench @ self._mixer, 0.0), self.model.max_rotor_thrust)

@@ -104,12 +104,15 @@ class QuadFleetEnv(gym.Env, EzPickle):
             [self.arena_half_width] * 2 + [self.arena_height], [3.0] * 3, [np.pi] * 3, [10.0] * 3,
             [2.0 * self.arena_half_width] * 2 + [self.arena_height],
         ])
+        self._inverse_obs_scale = 1.0 / self._obs_scale
+        self._pair_rows, self._pair_cols = np.triu_indices(n, k=1)
         self.alive = np.zeros(n, dtype=bool)
         self.targets = np.zeros((n, 3))
         self.starts = np.zeros((n, 3))
         self._state = np.zeros((n, 13))  # per drone: position, xyzw quaternion, velocity, angular velocity
         self._rotor_thrust = np.zeros((n, 4))
         self._steps = 0
+        self._distance = np.zeros(n)
 
     # ------------------------------------------------------------------ task hooks
 
@@ -117,8 +120,13 @@ class QuadFleetEnv(gym.Env, EzPickle):
         """Start and target positions of every drone for a new episode, (n, 3) each."""
         raise NotImplementedError
 
-    def _reward_terms(self, previous_pos: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Per-drone reward terms of one step (each of shape (n,)); they are summed per drone."""
+    def _reward_terms(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """
+        Per-drone reward terms of one step (each of shape (n,)); they are summed per drone.
+
+        :param previous_distance: (n,) distances to the targets before the step (``self._distance``: after)
+        :param events: ``collided`` and ``crashed``, (n,) booleans
+        """
         raise NotImplementedError
 
     # ------------------------------------------------------------------ state
@@ -138,26 +146,41 @@ class QuadFleetEnv(gym.Env, EzPickle):
         """(n, 4) xyzw drone orientations."""
         return self._state[:, 3:7]
 
+    def _target_distance(self) -> np.ndarray:
+        return np.sqrt(((self.targets - self.positions) ** 2).sum(axis=1))
+
     def _read_state(self) -> None:
-        self._state = self._fleet.states(np.flatnonzero(self.alive).tolist())
+        self._state = self._fleet.states(self._active())
+
+    def _active(self) -> list[int]:
+        """Indices of the drones that fly."""
+        return list(range(self.n_drones)) if self.alive.all() else np.flatnonzero(self.alive).tolist()
+
+    def _cos_tilt(self) -> np.ndarray:
+        """Cosine of the angle between body z and world z per drone."""
+        quat = self._state[:, 3:5]
+        return 1.0 - 2.0 * (quat**2).sum(axis=1)
 
     def _tilt(self) -> np.ndarray:
         """Angle between body z and world z per drone, rad."""
-        quat = self.quaternions
-        cos_tilt = 1.0 - 2.0 * (quat[:, 0] ** 2 + quat[:, 1] ** 2)
-        return np.arccos(np.clip(cos_tilt, -1.0, 1.0))
+        return np.arccos(np.minimum(np.maximum(self._cos_tilt(), -1.0), 1.0))
 
     def _observation(self) -> np.ndarray:
         state = self._state
         x, y, z, w = state[:, 3], state[:, 4], state[:, 5], state[:, 6]
-        euler = np.stack([
-            np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
-            np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)),
-            np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
-        ], axis=1)
-        obs = np.concatenate([state[:, 0:3], state[:, 7:13], euler, self.targets - state[:, 0:3]], axis=1) / self._obs_scale
-        obs[~self.alive] = 0.0
-        return np.clip(obs, -1.0, 1.0).astype(np.float32).reshape(-1)
+        obs = np.empty((self.n_drones, OBS_PER_DRONE))
+        obs[:, 0:3] = state[:, 0:3]
+        obs[:, 3:6] = state[:, 7:10]
+        obs[:, 6] = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))  # roll
+        obs[:, 7] = np.arcsin(np.minimum(np.maximum(2.0 * (w * y - z * x), -1.0), 1.0))  # pitch
+        obs[:, 8] = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))  # yaw
+        obs[:, 9:12] = state[:, 10:13]
+        obs[:, 12:15] = self.targets - state[:, 0:3]
+        obs *= self._inverse_obs_scale
+        if not self.alive.all():
+            obs[~self.alive] = 0.0
+        np.minimum(np.maximum(obs, -1.0, out=obs), 1.0, out=obs)
+        return obs.astype(np.float32).reshape(-1)
 
     # ------------------------------------------------------------------ gymnasium API
 
@@ -184,6 +207,7 @@ class QuadFleetEnv(gym.Env, EzPickle):
         self._wind.reset(self.np_random)
         self._read_state()
         self._controller.reset(self.positions)
+        self._distance = self._target_distance()
         self._rotor_thrust = np.zeros((self.n_drones, 4))
         if self._target_markers is not None:
             self._move_target_markers()
@@ -194,14 +218,14 @@ class QuadFleetEnv(gym.Env, EzPickle):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"action has shape {action.shape}, expected {self.action_space.shape}")
-        if not np.all(np.isfinite(action)):
+        if not np.isfinite(action).all():
             raise ValueError(f"action contains NaN or inf: {action.tolist()}")
-        commands = np.clip(action, -1.0, 1.0).reshape(self.n_drones, self.action_dim)
-        previous_pos = self.positions.copy()
+        commands = np.minimum(np.maximum(action, -1.0), 1.0).reshape(self.n_drones, self.action_dim)
+        previous_distance = self._distance
         was_alive = self.alive.copy()
 
         wind = self._wind.step(1.0 / self.control_hz, self.np_random)
-        active = np.flatnonzero(self.alive).tolist()
+        active = self._active()
         fleet = self._fleet
         if self.action_model == "motor":
             # Rotor thrusts and the aerodynamic force are held over the control period, applied every substep.
@@ -222,11 +246,14 @@ class QuadFleetEnv(gym.Env, EzPickle):
                 fleet.step()
                 self._read_state()
         self._steps += 1
+        self._distance = self._target_distance()
 
         collided, pairs = self._collisions()
         crashed = self._crashes()
         events = dict(collided=collided, crashed=crashed)
-        terms = {name: np.where(was_alive, value, 0.0) for name, value in self._reward_terms(previous_pos, events).items()}
+        terms = self._reward_terms(previous_distance, events)
+        if not was_alive.all():
+            terms = {name: np.where(was_alive, value, 0.0) for name, value in terms.items()}
         rewards = sum(terms.values(), np.zeros(self.n_drones)).astype(np.float32)
 
         if self.collision_mode == "end":
@@ -243,6 +270,7 @@ class QuadFleetEnv(gym.Env, EzPickle):
                 self._fleet.place(i, self.starts[i])
         if len(joining):
             self._read_state()
+            self._distance = self._target_distance()
             self._controller.reset(self.positions, np.isin(np.arange(self.n_drones), joining))
         truncated = self._steps >= self.max_episode_steps
         info = self._info(rewards, terms, collided, pairs, crashed)
@@ -271,12 +299,11 @@ class QuadFleetEnv(gym.Env, EzPickle):
     def _collisions(self) -> tuple[np.ndarray, list[tuple[int, int]]]:
         """Drones that collided this step (sphere model and/or Bullet contacts) and the colliding pairs."""
         pairs: set[tuple[int, int]] = set()
-        alive = np.flatnonzero(self.alive)
-        if self.collision_model in ("sphere", "both") and len(alive) > 1:
-            pos = self.positions[alive]
-            distance = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
-            rows, cols = np.nonzero(np.triu(distance < 2.0 * self.safety_radius, k=1))
-            pairs.update(zip(alive[rows].tolist(), alive[cols].tolist()))
+        if self.collision_model in ("sphere", "both") and self.n_drones > 1:
+            pos, rows, cols = self.positions, self._pair_rows, self._pair_cols
+            squared = ((pos[rows] - pos[cols]) ** 2).sum(axis=1)
+            close = np.flatnonzero((squared < (2.0 * self.safety_radius) ** 2) & self.alive[rows] & self.alive[cols])
+            pairs.update(zip(rows[close].tolist(), cols[close].tolist()))
         if self.collision_model in ("bullet", "both"):
             pairs.update(self._fleet.contacts()[0])
         collided = np.zeros(self.n_drones, dtype=bool)
@@ -286,15 +313,13 @@ class QuadFleetEnv(gym.Env, EzPickle):
 
     def _crashes(self) -> np.ndarray:
         """Drones on the ground, out of the arena, flipped or with a non-finite state."""
-        pos, quat = self.positions, self.quaternions
-        finite = np.isfinite(self._state).all(axis=1)
-        ground = pos[:, 2] < self.model.collision_radius + 0.02
-        outside = (np.abs(pos[:, :2]) > self.arena_half_width).any(axis=1) | (pos[:, 2] > self.arena_height)
-        flipped = 1.0 - 2.0 * (quat[:, 0] ** 2 + quat[:, 1] ** 2) < 0.0
-        return self.alive & (~finite | ground | outside | flipped)
+        pos = self.positions
+        inside = (np.abs(pos[:, :2]).max(axis=1) <= self.arena_half_width) & (pos[:, 2] <= self.arena_height)
+        flying = (pos[:, 2] >= self.model.collision_radius + 0.02) & (self._cos_tilt() >= 0.0)
+        return self.alive & ~(inside & flying & np.isfinite(self._state).all(axis=1))
 
     def _info(self, rewards, terms, collided, pairs, crashed) -> dict[str, Any]:
-        distance = np.linalg.norm(self.targets - self.positions, axis=1)
+        distance = self._distance
         info = {
             "reward_vector": np.asarray(rewards, dtype=np.float32),
             "reward_terms": terms,

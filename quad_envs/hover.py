@@ -46,8 +46,8 @@ class QuadHoverEnv(QuadFleetEnv):
         offset *= 0.1 * self.np_random.uniform(0.0, 1.0, (self.n_drones, 1)) / np.linalg.norm(offset, axis=1, keepdims=True)
         return targets + offset, targets
 
-    def _reward_terms(self, previous_pos: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, Any]:
-        distance = np.linalg.norm(self.targets - self.positions, axis=1)
+    def _reward_terms(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, Any]:
+        distance = self._distance
         rpm = self.model.rpm(self._rotor_thrust)
         return {
             "alive": np.ones(self.n_drones),

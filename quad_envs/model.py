@@ -82,7 +82,7 @@ class QuadrotorModel:
         :param command: (..., 4) in [-1, 1] (clipped)
         :return: (..., 4) thrusts in N
         """
-        return (np.clip(command, -1.0, 1.0) + 1.0) * (0.5 * self.max_rotor_thrust)
+        return (np.minimum(np.maximum(command, -1.0), 1.0) + 1.0) * (0.5 * self.max_rotor_thrust)
 
     def rpm(self, rotor_thrust: np.ndarray) -> np.ndarray:
         """Rotor speeds (RPM) that give ``rotor_thrust`` (N)."""

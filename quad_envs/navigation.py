@@ -78,11 +78,10 @@ class MultiQuadNavEnv(QuadFleetEnv):
         targets = draw_separated(self.np_random, self.n_drones, low, high, separation)
         return starts, targets
 
-    def _reward_terms(self, previous_pos: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, Any]:
-        previous = np.linalg.norm(self.targets - previous_pos, axis=1)
-        current = np.linalg.norm(self.targets - self.positions, axis=1)
+    def _reward_terms(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, Any]:
+        current = self._distance
         return {
-            "progress": 10.0 * (previous - current),
+            "progress": 10.0 * (previous_distance - current),
             "target": (current < self.target_radius).astype(float),
             "collision": -10.0 * events["collided"],
             "crash": -10.0 * events["crashed"],

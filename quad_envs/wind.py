@@ -28,7 +28,8 @@ class WindModel:
         self.mode, self.strength, self.n_drones = mode, float(strength), n_drones
         self.velocity = np.zeros((n_drones, 3))
         self._gusts: list[tuple[float, np.ndarray]] = []  # (age in s, peak velocity)
-        self._time = 0.0
+        self.correlation_time = 0.5  # s, of the turbulence
+        self._turbulence_scale = self.strength * np.array([1.0, 1.0, 0.5])
 
     @property
     def active(self) -> bool:
@@ -57,9 +58,7 @@ class WindModel:
             total = sum((np.sin(np.pi * age) * peak for age, peak in self._gusts), np.zeros(3))
             self.velocity[:] = total
         elif self.mode == "turbulence":
-            tau = 0.5
-            decay = np.exp(-dt / tau)
-            scale = self.strength * np.array([1.0, 1.0, 0.5])
-            noise = rng.standard_normal((self.n_drones, 3)) * scale * np.sqrt(1.0 - decay**2)
+            decay = np.exp(-dt / self.correlation_time)
+            noise = rng.standard_normal((self.n_drones, 3)) * (self._turbulence_scale * np.sqrt(1.0 - decay * decay))
             self.velocity = decay * self.velocity + noise
         return self.velocity

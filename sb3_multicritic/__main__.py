@@ -1,62 +1,76 @@
-"""``python -m sb3_multicritic``: train MultiCriticPPO on the toy k-agent env, save the zip, print a summary."""
+"""``python -m sb3_multicritic``: train MultiCriticPPO on a 4-drone navigation fleet (short budget), save the
+zip, replay one episode to a GIF and a trajectory plot, print a summary."""
 
 import argparse
 from pathlib import Path
 
+import gymnasium as gym
+import imageio.v2 as imageio
 import numpy as np
 import torch as th
 from rich.console import Console
 from rich.table import Table
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO, similarity
+import quad_envs  # noqa: F401  (registers the env ids)
+from quad_envs.rendering import plot_trajectories
+from sb3_multicritic import MultiCriticPPO, similarity
+
+ENV_ID = "quad_envs/MultiQuadNav-v0"
 
 
-def _evaluate(model: MultiCriticPPO | None, env_kwargs: dict, n_episodes: int = 20) -> np.ndarray:
-    """Per-agent returns of the deterministic policy (random actions when ``model`` is None)."""
-    env = MultiAgentGoalEnv(**env_kwargs)
-    env.action_space.seed(0)
-    returns = np.zeros((n_episodes, env.n_agents))
-    for episode in range(n_episodes):
-        obs, _ = env.reset(seed=10_000 + episode)
-        done = False
-        while not done:
-            action = env.action_space.sample() if model is None else model.predict(obs, deterministic=True)[0]
-            obs, _, terminated, truncated, info = env.step(action)
-            returns[episode] += info["reward_vector"]
-            done = terminated or truncated
-    return returns
+def replay(model: MultiCriticPPO, env_kwargs: dict, seed: int, gif: Path, png: Path) -> dict:
+    """Fly one deterministic episode; write its frames to ``gif`` and its paths to ``png``."""
+    env = gym.make(ENV_ID, render_mode="rgb_array", render_size=(320, 240), **env_kwargs).unwrapped
+    obs, _ = env.reset(seed=seed)
+    frames, positions, collisions = [env.render()], [env.positions.copy()], []
+    returns, done, info = np.zeros(env.n_drones), False, {}
+    while not done:
+        obs, _, terminated, truncated, info = env.step(model.predict(obs, deterministic=True)[0])
+        returns += info["reward_vector"]
+        positions.append(np.where(info["alive"][:, None], env.positions, np.nan))
+        collisions += [(len(positions) - 1, i, j) for i, j in info["collision_pairs"]]
+        if len(positions) % 2 == 0:
+            frames.append(env.render())
+        done = terminated or truncated
+    imageio.mimsave(gif, frames, duration=1000 * 2 / env.control_hz, loop=0)
+    plot_trajectories(np.stack(positions), png, targets=env.targets, collisions=collisions, control_hz=env.control_hz,
+                      title=f"MultiCriticPPO, {env.n_drones} drones")
+    env.close()
+    return dict(returns=returns, at_target=info["at_target"], collided=bool(info["collided"].any()), steps=len(positions) - 1)
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--critic", choices=["single", "hybrid", "multi"], default="multi")
-    parser.add_argument("--n-agents", type=int, default=4)
-    parser.add_argument("--timesteps", type=int, default=50_000)
+    parser.add_argument("--n-drones", type=int, default=4)
+    parser.add_argument("--timesteps", type=int, default=60_000)
     parser.add_argument("--n-envs", type=int, default=4)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--output", type=Path, default=Path("runs/toy_mcppo"))
+    parser.add_argument("--output", type=Path, default=Path("runs/mcppo_nav4"))
     args = parser.parse_args(argv)
     th.set_num_threads(1)
+    console = Console()
 
-    env_kwargs = dict(n_agents=args.n_agents)
-    env = make_vec_env(MultiAgentGoalEnv, n_envs=args.n_envs, seed=args.seed, env_kwargs=env_kwargs)
-    model = MultiCriticPPO("MlpPolicy", env, critic=args.critic, n_steps=256, batch_size=256, seed=args.seed, verbose=0)
+    env_kwargs = dict(n_drones=args.n_drones)
+    env = make_vec_env(ENV_ID, n_envs=args.n_envs, seed=args.seed, env_kwargs=env_kwargs)
+    model = MultiCriticPPO("MlpPolicy", env, critic=args.critic, n_steps=512, batch_size=256, gamma=0.98, seed=args.seed)
+    console.print(f"Training MultiCriticPPO(critic={args.critic!r}) on {ENV_ID} with {args.n_drones} drones, "
+                  f"{args.timesteps:,} steps")
     model.learn(args.timesteps, progress_bar=True)
     args.output.mkdir(parents=True, exist_ok=True)
-    model.save(args.output / "model")
+    model.save(args.output / "model.zip")
+    episode = replay(model, env_kwargs, args.seed + 1000, args.output / "replay.gif", args.output / "trajectories.png")
 
-    table = Table(title=f"MultiCriticPPO critic={args.critic}, {args.n_agents} agents, {args.timesteps} steps")
-    table.add_column("policy")
-    table.add_column("mean return per agent")
-    table.add_column("aggregated")
-    table.add_column("similarity")
-    for name, returns in [("random", _evaluate(None, env_kwargs)), ("trained", _evaluate(model, env_kwargs))]:
-        mean = returns.mean(axis=0)
-        table.add_row(name, " ".join(f"{value:.1f}" for value in mean), f"{mean.sum():.1f}", f"{similarity(mean):.3f}")
-    console = Console()
+    table = Table(title=f"Replay of {args.output / 'model.zip'} ({episode['steps']} steps)")
+    for column in ("drone", "return", "at target"):
+        table.add_column(column, justify="right")
+    for i, (value, reached) in enumerate(zip(episode["returns"], episode["at_target"])):
+        table.add_row(str(i), f"{value:.1f}", "yes" if reached else "no")
     console.print(table)
-    console.print(f"model saved to {args.output / 'model.zip'}")
+    console.print(f"aggregated reward {episode['returns'].sum():.1f}, similarity {similarity(episode['returns']):.3f}, "
+                  f"collision: {'yes' if episode['collided'] else 'no'}")
+    console.print(f"wrote {args.output / 'model.zip'}, {args.output / 'replay.gif'}, {args.output / 'trajectories.png'}")
 
 
 if __name__ == "__main__":

@@ -305,3 +305,15 @@ def test_rgb_array_render_and_trajectory_plot(tmp_path):
     png = plot_trajectories(np.stack(positions), tmp_path / "paths.png", targets=env.targets, collisions=[(10, 0, 1)])
     image = matplotlib.image.imread(png)
     assert image.shape[0] > 100 and image.shape[1] > 100 and image[..., :3].std() > 0.01
+
+
+def test_rotation_matrices_match_bullet():
+    import pybullet as p
+
+    from quad_envs.controllers import rotation_matrices
+
+    rng = np.random.default_rng(0)
+    quaternions = rng.normal(size=(20, 4))
+    quaternions /= np.linalg.norm(quaternions, axis=1, keepdims=True)
+    expected = np.array([np.reshape(p.getMatrixFromQuaternion(q.tolist()), (3, 3)) for q in quaternions])
+    np.testing.assert_allclose(rotation_matrices(quaternions), expected, atol=1e-12)
