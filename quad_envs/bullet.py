@@ -37,8 +37,12 @@ class BulletFleet:
         p.setGravity(0.0, 0.0, -model.gravity, physicsClientId=cid)
         p.setTimeStep(1.0 / physics_hz, physicsClientId=cid)
         plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
-        plane_visual = p.createVisualShape(p.GEOM_PLANE, rgbaColor=[0.85, 0.85, 0.85, 1.0], physicsClientId=cid)
-        self.ground = p.createMultiBody(0, plane, plane_visual, physicsClientId=cid)
+        # A thin box draws the ground (Bullet has no default visual for planes).
+        ground_visual = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=[20.0, 20.0, 0.001], visualFramePosition=[0.0, 0.0, -0.001],
+            rgbaColor=[0.85, 0.85, 0.85, 1.0], physicsClientId=cid,
+        )
+        self.ground = p.createMultiBody(0, plane, ground_visual, physicsClientId=cid)
         sphere = p.createCollisionShape(p.GEOM_SPHERE, radius=model.collision_radius, physicsClientId=cid)
         half = model.arm / np.sqrt(2.0) + 0.01
         self.bodies = []
