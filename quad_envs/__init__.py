@@ -2,6 +2,7 @@
 
 import gymnasium as gym
 
+from quad_envs.arm import ArmEnv
 from quad_envs.fleet_env import ACTION_MODELS, COLLISION_MODES, QuadFleetEnv
 from quad_envs.hover import QuadHoverEnv
 from quad_envs.model import QuadrotorModel
@@ -11,9 +12,10 @@ from quad_envs.wind import WIND_MODES
 ENV_IDS = {
     "quad_envs/QuadHover-v0": "quad_envs.hover:QuadHoverEnv",
     "quad_envs/MultiQuadNav-v0": "quad_envs.navigation:MultiQuadNavEnv",
+    "quad_envs/Arm-v0": "quad_envs.arm:ArmEnv",
 }
 for _env_id, _entry_point in ENV_IDS.items():
     if _env_id not in gym.registry:
         gym.register(_env_id, entry_point=_entry_point)
 
-__all__ = ["ACTION_MODELS", "COLLISION_MODES", "ENV_IDS", "WIND_MODES", "MultiQuadNavEnv", "QuadFleetEnv", "QuadHoverEnv", "QuadrotorModel"]
+__all__ = ["ACTION_MODELS", "ArmEnv", "COLLISION_MODES", "ENV_IDS", "WIND_MODES", "MultiQuadNavEnv", "QuadFleetEnv", "QuadHoverEnv", "QuadrotorModel"]

@@ -9,7 +9,6 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
-import quad_envs
 from quad_envs import ACTION_MODELS, WIND_MODES, MultiQuadNavEnv, QuadHoverEnv, QuadrotorModel
 from quad_envs.rendering import plot_trajectories
 
@@ -30,7 +29,10 @@ def _fly(env, action, steps):
 # ---------------------------------------------------------------------- Gymnasium API
 
 
-@pytest.mark.parametrize("env_id", sorted(quad_envs.ENV_IDS))
+FLEET_IDS = ["quad_envs/MultiQuadNav-v0", "quad_envs/QuadHover-v0"]
+
+
+@pytest.mark.parametrize("env_id", FLEET_IDS)
 @pytest.mark.parametrize("n_drones", [1, 2, 7, 14])
 @pytest.mark.parametrize("action_model", ACTION_MODELS)
 @pytest.mark.parametrize("wind", WIND_MODES)

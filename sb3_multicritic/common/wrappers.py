@@ -1,8 +1,10 @@
-"""Reward-vector plumbing: reading per-component rewards and alive masks from step infos."""
+"""Reward-vector plumbing: reading per-component rewards and alive masks from step infos, and wrapping
+MO-Gymnasium's vector-reward envs into the project's convention (scalar reward, vector in info)."""
 
 from collections.abc import Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 #: The info key of MO-Gymnasium's vector reward, the fallback of ``reward_key``.
@@ -91,3 +93,64 @@ def alive_from_info(info: dict[str, Any], n_agents: int) -> np.ndarray:
     if alive.shape != (n_agents,):
         raise ValueError(f"info['alive'] has shape {alive.shape}, expected ({n_agents},): one boolean per component")
     return alive
+
+
+def episode_vector_info(vector_return: np.ndarray, length: int) -> dict[str, Any]:
+    """The per-episode vector return, kept apart from SB3 Monitor's ``info["episode"]``."""
+    return {"r": vector_return.copy(), "l": length}
+
+
+class VectorRewardWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """
+    An env with a vector reward (MO-Gymnasium's convention) seen as a scalar-reward env with the vector in info.
+
+    The scalar reward is ``weights @ vector``; the vector goes to ``info[info_key]``, and at the end of each episode
+    the vector return goes to ``info["episode_vector"]`` (``{"r": ..., "l": ...}``, apart from SB3 Monitor's
+    ``info["episode"]``). An env already wrapped by MO-Gymnasium's ``LinearReward`` (scalar reward, the vector in
+    ``info["vector_reward"]``) is accepted too.
+
+    :param env: the env; it must declare ``reward_space`` (MO-Gymnasium envs do)
+    :param weights: the weight of each component in the scalar reward (default: all ones, the plain sum)
+    :param info_key: the info key of the vector, ``"reward_vector"`` as MultiCriticPPO expects
+    """
+
+    def __init__(self, env: gym.Env, weights: Sequence[float] | None = None, info_key: str = "reward_vector"):
+        gym.utils.RecordConstructorArgs.__init__(self, weights=weights, info_key=info_key)
+        gym.Wrapper.__init__(self, env)
+        try:
+            reward_space = env.get_wrapper_attr("reward_space")
+        except AttributeError:
+            reward_space = None
+        if reward_space is None or not hasattr(reward_space, "shape") or len(reward_space.shape) != 1:
+            raise ValueError(
+                f"VectorRewardWrapper needs an env with a vector reward declared by a 1-D reward_space (as MO-Gymnasium "
+                f"envs have); {env} declares reward_space={reward_space!r}"
+            )
+        self.reward_space = reward_space
+        k = reward_space.shape[0]
+        self.weights = np.ones(k) if weights is None else np.asarray(weights, dtype=np.float64)
+        if self.weights.shape != (k,) or not np.all(np.isfinite(self.weights)):
+            raise ValueError(f"weights must be {k} finite numbers (one per reward component), got {weights!r}")
+        self.info_key = info_key
+        self._episode_return = np.zeros(k)
+        self._episode_length = 0
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        self._episode_return = np.zeros_like(self._episode_return)
+        self._episode_length = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        vector = np.asarray(info[MO_GYMNASIUM_KEY] if np.ndim(reward) == 0 and MO_GYMNASIUM_KEY in info else reward, dtype=np.float32)
+        if vector.shape != self.reward_space.shape:
+            raise ValueError(
+                f"The env returned a reward of shape {vector.shape}, expected a vector of shape {self.reward_space.shape} "
+                f"(its reward_space), or a scalar reward with info[{MO_GYMNASIUM_KEY!r}] (MO-Gymnasium's LinearReward)"
+            )
+        info = {**info, self.info_key: vector}
+        self._episode_return += vector
+        self._episode_length += 1
+        if terminated or truncated:
+            info["episode_vector"] = episode_vector_info(self._episode_return, self._episode_length)
+        return obs, float(self.weights @ vector), terminated, truncated, info

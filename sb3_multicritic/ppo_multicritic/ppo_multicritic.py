@@ -46,6 +46,12 @@ def _normalize_columns(values: th.Tensor, mask: th.Tensor | None) -> th.Tensor:
     return (values - mean) / (var.sqrt() + 1e-8) * mask
 
 
+def _env_attribute(env: VecEnv, name: str) -> Any:
+    """An attribute of the first env (through its wrappers), None when it has none. ``has_attr`` first: a
+    ``get_attr`` of a missing attribute kills a ``SubprocVecEnv`` worker."""
+    return env.get_attr(name, indices=[0])[0] if env.has_attr(name) else None
+
+
 class MultiCriticPPO(PPO):
     """
     Proximal Policy Optimization with one critic per reward component (multi-critic policy optimization).
@@ -61,7 +67,8 @@ class MultiCriticPPO(PPO):
     :param ratio: granularity of the probability ratio: ``"joint"`` (SB3's, advantage summed over components),
         ``"per_agent"`` (product over each agent's dimensions) or ``"per_dim"`` (one ratio per action dimension,
         the paper's surrogate). Default: ``"joint"`` for single, ``"per_dim"`` otherwise.
-    :param action_groups: number of action dimensions of each component, in order; equal split by default
+    :param action_groups: number of action dimensions of each component, in order; by default the env's
+        ``action_groups`` attribute when it has one, else an equal split
     :param n_critics: number of reward components; inferred from the env's ``reward_space`` or from the
         first step's info when None
     :param reward_key: info key of the reward vector (MO-Gymnasium's ``"vector_reward"`` is the fallback)
@@ -161,6 +168,8 @@ class MultiCriticPPO(PPO):
             self._check_env_reward_scaling(self.env)
             if self.n_critics is None:
                 self.n_critics = self._infer_n_critics(self.env)
+            if self.action_groups is None:
+                self.action_groups = self._env_action_groups(self.env)
         if self.n_critics is None:
             raise ValueError("n_critics is unknown: pass n_critics or an env")
         self._setup_action_groups()
@@ -201,10 +210,7 @@ class MultiCriticPPO(PPO):
 
     def _infer_n_critics(self, env: VecEnv) -> int:
         """The number of reward components: the env's ``reward_space``, else the first step's info."""
-        try:
-            reward_space = env.get_attr("reward_space", indices=[0])[0]
-        except AttributeError:
-            reward_space = None
+        reward_space = _env_attribute(env, "reward_space")
         if reward_space is not None:
             return int(np.prod(reward_space.shape))
         # Probe one step. The seeds of env and action space are (re)applied afterwards by set_random_seed,
@@ -221,6 +227,12 @@ class MultiCriticPPO(PPO):
                 f"info has neither {self.reward_key!r} nor 'vector_reward' (info keys: {sorted(infos[0])})."
             )
         return int(vector.size)
+
+    @staticmethod
+    def _env_action_groups(env: VecEnv) -> list[int] | None:
+        """The env's own ``action_groups`` attribute (joint envs, ArmEnv), if it declares one."""
+        groups = _env_attribute(env, "action_groups")
+        return None if groups is None else [int(size) for size in groups]
 
     def _setup_action_groups(self) -> None:
         k = int(self.n_critics)  # type: ignore[arg-type]
