@@ -1,0 +1,49 @@
+"""The rl_zoo3 launcher and the shipped zoo_configs."""
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from sb3_multicritic import MultiCriticPPO
+from sb3_multicritic.zoo import default_config
+from sb3_multicritic.zoo.__main__ import main
+
+CONFIGS = Path(__file__).resolve().parents[1] / "zoo_configs"
+ENTRIES = [(path.stem, env_id) for path in sorted(CONFIGS.glob("*.yml")) for env_id in yaml.safe_load(path.read_text())]
+# A few hundred steps: the entry's own keys, with a small rollout.
+SMALL = ["-params", "n_envs:2", "n_steps:128", "batch_size:64", "n_epochs:2"]
+
+
+@pytest.mark.parametrize(("algo", "env_id"), ENTRIES, ids=[f"{algo}-{env_id}" for algo, env_id in ENTRIES])
+def test_every_config_entry_builds_and_trains(tmp_path, algo, env_id):
+    main(["train", "--algo", algo, "--env", env_id, "-n", "256", "-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0", *SMALL])
+    zips = list(tmp_path.glob(f"{algo}/*/*.zip"))
+    assert len(zips) == 1
+
+
+def test_shipped_configs_cover_every_env_id():
+    import quad_envs
+
+    for algo in ("mcppo", "ppo"):
+        entries = yaml.safe_load(default_config(algo).read_text())
+        assert set(quad_envs.ENV_IDS) | {"sb3_multicritic/MultiAgentGoal-v0"} <= set(entries)
+        assert all(("critic" in entry) == (algo == "mcppo") for entry in entries.values())
+
+
+def test_train_then_enjoy_then_optimize(tmp_path):
+    env_id = "sb3_multicritic/MultiAgentGoal-v0"
+    main(["train", "--algo", "mcppo", "--env", env_id, "-n", "512", "-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0"])
+    (model_zip,) = tmp_path.glob("mcppo/*/*.zip")
+    model = MultiCriticPPO.load(model_zip)
+    assert model.critic == "multi" and model.n_critics == 2
+    main(["enjoy", "--algo", "mcppo", "--env", env_id, "-f", str(tmp_path), "-n", "64", "--no-render"])
+    main(["optimize", "--algo", "mcppo", "--env", env_id, "-n", "512", "--n-trials", "2", "--n-jobs", "1", "--sampler", "random",
+          "--pruner", "none", "--eval-episodes", "2", "--n-evaluations", "1", "-f", str(tmp_path / "opt")])
+    reports = list((tmp_path / "opt" / "mcppo").glob("report_*.csv"))
+    assert len(reports) == 1 and len(reports[0].read_text().splitlines()) == 3  # header + 2 trials
+
+
+def test_unknown_command():
+    with pytest.raises(SystemExit, match="usage: python -m sb3_multicritic.zoo"):
+        main(["fly"])

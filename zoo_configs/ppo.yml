@@ -1,0 +1,44 @@
+# SB3 PPO (the single-critic baseline) on the same envs, in rl_zoo3's format.
+# Train:    python -m sb3_multicritic.zoo train --algo ppo --env quad_envs/MultiQuadNav-v0
+# The keys are PPO's arguments plus rl_zoo3's own (n_envs, n_timesteps, normalize, ...).
+# Status: starting points, not yet tuned to the targets of the tooling issue (a 4-drone fleet at 90% of
+# drones at target); each comment says what is known.
+
+# The toy k-agent env. Untuned.
+sb3_multicritic/MultiAgentGoal-v0:
+  n_envs: 4
+  n_timesteps: !!float 5e4
+  policy: 'MlpPolicy'
+  n_steps: 256
+  batch_size: 256
+
+# 4-drone navigation, direction commands. Untuned.
+quad_envs/MultiQuadNav-v0:
+  n_envs: 8
+  n_timesteps: !!float 2e6
+  policy: 'MlpPolicy'
+  n_steps: 512
+  batch_size: 512
+  gamma: 0.98
+  gae_lambda: 0.95
+  n_epochs: 10
+  learning_rate: !!float 3e-4
+
+# Hover with rotor balancing on 4-D motor control. Untuned.
+quad_envs/QuadHover-v0:
+  n_envs: 8
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  n_steps: 256
+  batch_size: 512
+  gamma: 0.98
+  learning_rate: !!float 3e-4
+
+# The multi-objective arm (three conflicting sub-targets, action groups from the env). Untuned.
+quad_envs/Arm-v0:
+  n_envs: 4
+  n_timesteps: !!float 5e5
+  policy: 'MlpPolicy'
+  n_steps: 512
+  batch_size: 256
+  gamma: 0.95
