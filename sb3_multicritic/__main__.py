@@ -5,39 +5,16 @@ import argparse
 from pathlib import Path
 
 import gymnasium as gym
-import imageio.v2 as imageio
-import numpy as np
 import torch as th
 from rich.console import Console
 from rich.table import Table
 from stable_baselines3.common.env_util import make_vec_env
 
 import quad_envs  # noqa: F401  (registers the env ids)
-from quad_envs.rendering import plot_trajectories
 from sb3_multicritic import MultiCriticPPO, similarity
+from sb3_multicritic.replay import replay
 
 ENV_ID = "quad_envs/MultiQuadNav-v0"
-
-
-def replay(model: MultiCriticPPO, env_kwargs: dict, seed: int, gif: Path, png: Path) -> dict:
-    """Fly one deterministic episode; write its frames to ``gif`` and its paths to ``png``."""
-    env = gym.make(ENV_ID, render_mode="rgb_array", render_size=(320, 240), **env_kwargs).unwrapped
-    obs, _ = env.reset(seed=seed)
-    frames, positions, collisions = [env.render()], [env.positions.copy()], []
-    returns, done, info = np.zeros(env.n_drones), False, {}
-    while not done:
-        obs, _, terminated, truncated, info = env.step(model.predict(obs, deterministic=True)[0])
-        returns += info["reward_vector"]
-        positions.append(np.where(info["alive"][:, None], env.positions, np.nan))
-        collisions += [(len(positions) - 1, i, j) for i, j in info["collision_pairs"]]
-        if len(positions) % 2 == 0:
-            frames.append(env.render())
-        done = terminated or truncated
-    imageio.mimsave(gif, frames, duration=1000 * 2 / env.control_hz, loop=0)
-    plot_trajectories(np.stack(positions), png, targets=env.targets, collisions=collisions, control_hz=env.control_hz,
-                      title=f"MultiCriticPPO, {env.n_drones} drones")
-    env.close()
-    return dict(returns=returns, at_target=info["at_target"], collided=bool(info["collided"].any()), steps=len(positions) - 1)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -60,16 +37,18 @@ def main(argv: list[str] | None = None) -> None:
     model.learn(args.timesteps, progress_bar=True)
     args.output.mkdir(parents=True, exist_ok=True)
     model.save(args.output / "model.zip")
-    episode = replay(model, env_kwargs, args.seed + 1000, args.output / "replay.gif", args.output / "trajectories.png")
+    replay_env = gym.make(ENV_ID, render_mode="rgb_array", render_size=(320, 240), **env_kwargs)
+    episode = replay(model, replay_env, gif=args.output / "replay.gif", png=args.output / "trajectories.png", seed=args.seed + 1000)
+    at_target, collided = episode["info"]["at_target"], bool(episode["info"]["collided"].any())
 
     table = Table(title=f"Replay of {args.output / 'model.zip'} ({episode['steps']} steps)")
     for column in ("drone", "return", "at target"):
         table.add_column(column, justify="right")
-    for i, (value, reached) in enumerate(zip(episode["returns"], episode["at_target"])):
+    for i, (value, reached) in enumerate(zip(episode["returns"], at_target)):
         table.add_row(str(i), f"{value:.1f}", "yes" if reached else "no")
     console.print(table)
     console.print(f"aggregated reward {episode['returns'].sum():.1f}, similarity {similarity(episode['returns']):.3f}, "
-                  f"collision: {'yes' if episode['collided'] else 'no'}")
+                  f"collision: {'yes' if collided else 'no'}")
     console.print(f"wrote {args.output / 'model.zip'}, {args.output / 'replay.gif'}, {args.output / 'trajectories.png'}")
 
 

@@ -47,3 +47,29 @@ def test_train_then_enjoy_then_optimize(tmp_path):
 def test_unknown_command():
     with pytest.raises(SystemExit, match="usage: python -m sb3_multicritic.zoo"):
         main(["fly"])
+
+
+@pytest.mark.parametrize(
+    ("entry", "match"),
+    [
+        ({"n_timesteps": 100, "critc": "multi"}, r"bad.yml: sb3_multicritic/MultiAgentGoal-v0: unknown key 'critc'"),
+        ({"n_timesteps": 100, "n_steps": "many"}, r"n_steps='many' has type str, expected int"),
+        ({"n_timesteps": 100, "gamma": True}, r"gamma=True has type bool, expected float"),
+        ({"n_timesteps": 100, "critic": "dual"}, r"critic='dual', expected one of \('single', 'hybrid', 'multi'\)"),
+    ],
+)
+def test_bad_config_files_are_refused_before_training(tmp_path, entry, match):
+    path = tmp_path / "bad.yml"
+    path.write_text(yaml.safe_dump({"sb3_multicritic/MultiAgentGoal-v0": entry}))
+    with pytest.raises(ValueError, match=match):
+        main(["train", "--algo", "mcppo", "--env", "sb3_multicritic/MultiAgentGoal-v0", "--conf-file", str(path), "-f", str(tmp_path)])
+    assert not (tmp_path / "mcppo").exists()
+
+
+def test_unregistered_env_id_or_missing_entry(tmp_path):
+    path = tmp_path / "bad.yml"
+    path.write_text(yaml.safe_dump({"NoSuchEnv-v9": {"n_timesteps": 10}}))
+    with pytest.raises(ValueError, match=r"bad.yml: env id 'NoSuchEnv-v9' is not registered"):
+        main(["train", "--algo", "mcppo", "--env", "NoSuchEnv-v9", "--conf-file", str(path)])
+    with pytest.raises(SystemExit, match=r"mcppo.yml has no entry for 'CartPole-v1'"):
+        main(["train", "--algo", "mcppo", "--env", "CartPole-v1"])

@@ -6,16 +6,16 @@ given; ``enjoy`` replays a trained model from the log folder (``--folder``, defa
 
 import sys
 
-from sb3_multicritic.zoo import default_config, register
+from sb3_multicritic.zoo import default_config, register, validate_config
 
 COMMANDS = ("train", "enjoy", "optimize")
 
 
-def _algo(args: list[str]) -> str:
-    for flag in ("--algo",):
+def _value(args: list[str], flags: tuple[str, ...], default: str | None) -> str | None:
+    for flag in flags:
         if flag in args:
             return args[args.index(flag) + 1]
-    return "ppo"
+    return default
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -25,10 +25,16 @@ def main(argv: list[str] | None = None) -> None:
     command, args = argv[0], argv[1:]
     register()
     if command in ("train", "optimize"):
-        if "-conf" not in args and "--conf-file" not in args:
-            config = default_config(_algo(args))
-            if config is not None:
-                args += ["--conf-file", str(config)]
+        algo = _value(args, ("--algo",), "ppo")
+        config = _value(args, ("-conf", "--conf-file"), None)
+        if config is None and default_config(algo) is not None:
+            config = str(default_config(algo))
+            args += ["--conf-file", config]
+        if config is not None:
+            entries = validate_config(config, algo)
+            env_id = _value(args, ("--env",), None)
+            if env_id is not None and env_id not in entries:
+                raise SystemExit(f"{config} has no entry for {env_id!r}; it has {sorted(entries)}")
         if command == "optimize" and "-optimize" not in args and "--optimize-hyperparameters" not in args:
             args.append("-optimize")
         from rl_zoo3.train import train as run

@@ -1,0 +1,116 @@
+"""Atomic checkpoints during training, and resuming an interrupted training from the last one."""
+
+import os
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+
+
+def save_atomically(model: BaseAlgorithm, path: str | Path) -> Path:
+    """
+    ``model.save(path)`` through a temporary file and ``os.replace``, with the VecNormalize statistics of its
+    env (if any) next to it as ``<name>_vecnormalize.pkl``: a reader never sees a half-written file.
+
+    :return: the path of the zip
+    """
+    path = Path(path).with_suffix(".zip")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.stem}.tmp.zip")
+    try:
+        model.save(temporary)
+        os.replace(temporary, path)
+        vec_normalize = model.get_vec_normalize_env()
+        if vec_normalize is not None:
+            stats, stats_tmp = vecnormalize_path(path), path.with_name(f".{path.stem}_vecnormalize.tmp.pkl")
+            vec_normalize.save(str(stats_tmp))
+            os.replace(stats_tmp, stats)
+    finally:
+        for leftover in path.parent.glob(f".{path.stem}*.tmp.*"):
+            leftover.unlink()
+    return path
+
+
+def vecnormalize_path(model_path: str | Path) -> Path:
+    """Where :func:`save_atomically` keeps the VecNormalize statistics of ``model_path``."""
+    model_path = Path(model_path)
+    return model_path.with_name(f"{model_path.with_suffix('').name}_vecnormalize.pkl")
+
+
+class AtomicCheckpointCallback(BaseCallback):
+    """
+    Saves the model (and VecNormalize statistics) atomically to ``<folder>/<name>.zip`` every ``save_freq`` steps
+    and at the end of training.
+
+    Checkpoints are taken between a policy update and the next rollout, so a training resumed from one
+    (:func:`train_with_checkpoints`) redoes no update and ends at the same step count as an uninterrupted one.
+
+    :param folder: where the checkpoint goes
+    :param save_freq: steps (all envs together) between checkpoints
+    :param name: file name of the checkpoint, without ``.zip``
+    """
+
+    def __init__(self, folder: str | Path, save_freq: int, name: str = "checkpoint", verbose: int = 0):
+        super().__init__(verbose)
+        if save_freq < 1:
+            raise ValueError(f"save_freq must be a positive number of steps, got {save_freq!r}")
+        self.path = Path(folder) / f"{name}.zip"
+        self.save_freq = save_freq
+        self._saved_at = 0
+
+    def _on_training_start(self) -> None:
+        self._saved_at = self.model.num_timesteps
+
+    def _on_rollout_start(self) -> None:
+        if self.model.num_timesteps - self._saved_at >= self.save_freq:
+            self._save()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        self._save()
+
+    def _save(self) -> None:
+        save_atomically(self.model, self.path)
+        self._saved_at = self.model.num_timesteps
+        if self.verbose >= 1:
+            print(f"checkpoint at {self.model.num_timesteps} steps: {self.path}")
+
+
+def train_with_checkpoints(
+    algo_class: type[BaseAlgorithm],
+    env: VecEnv,
+    total_timesteps: int,
+    folder: str | Path,
+    save_freq: int,
+    model_kwargs: dict[str, Any] | None = None,
+    callback: BaseCallback | None = None,
+    **learn_kwargs: Any,
+) -> BaseAlgorithm:
+    """
+    Train to ``total_timesteps``, resuming from ``<folder>/checkpoint.zip`` when an earlier training left one.
+
+    :param algo_class: the algorithm, e.g. :class:`~sb3_multicritic.MultiCriticPPO`
+    :param env: the training env; a VecNormalize env gets the checkpoint's statistics back
+    :param total_timesteps: the step count to reach, counting the steps of the resumed checkpoint
+    :param folder: the checkpoint folder
+    :param save_freq: steps between checkpoints
+    :param model_kwargs: arguments of a fresh model (``policy`` included), used when there is no checkpoint
+    :param callback: more callbacks
+    :return: the trained model
+    """
+    checkpoint = AtomicCheckpointCallback(folder, save_freq)
+    callbacks = CallbackList([checkpoint] + ([callback] if callback is not None else []))
+    if not checkpoint.path.exists():
+        model = algo_class(env=env, **(model_kwargs or {}))
+        return model.learn(total_timesteps, callback=callbacks, **learn_kwargs)
+    stats = vecnormalize_path(checkpoint.path)
+    if isinstance(env, VecNormalize) and stats.exists():
+        loaded = VecNormalize.load(str(stats), env.venv)
+        env.obs_rms, env.ret_rms = loaded.obs_rms, loaded.ret_rms
+    model = algo_class.load(checkpoint.path, env=env)
+    remaining = max(0, total_timesteps - model.num_timesteps)
+    return model.learn(remaining, callback=callbacks, reset_num_timesteps=False, **learn_kwargs)

@@ -1,0 +1,42 @@
+"""Replay of a saved zip, headless: a GIF and a trajectory PNG that the test opens and checks."""
+
+import imageio.v2 as imageio
+import matplotlib.image
+import numpy as np
+import pytest
+from stable_baselines3.common.env_util import make_vec_env
+
+from quad_envs import MultiQuadNavEnv
+from sb3_multicritic import MultiCriticPPO
+from sb3_multicritic.replay import load_model, main
+
+
+@pytest.fixture(scope="module")
+def model_zip(tmp_path_factory):
+    env = make_vec_env(MultiQuadNavEnv, n_envs=1, env_kwargs=dict(n_drones=2, episode_seconds=2.0))
+    path = tmp_path_factory.mktemp("model") / "nav2.zip"
+    MultiCriticPPO("MlpPolicy", env, n_steps=32, batch_size=32, n_epochs=1, seed=0).learn(32).save(path)
+    return path
+
+
+def test_replay_writes_a_gif_and_a_png(model_zip, tmp_path):
+    gif, png = tmp_path / "replay.gif", tmp_path / "paths.png"
+    main([str(model_zip), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones:2", "episode_seconds:2.0",
+          "--gif", str(gif), "--png", str(png)])
+    frames = imageio.mimread(gif)
+    assert 2 <= len(frames) <= 31  # one frame in two of at most 60 steps, plus the first
+    assert frames[0].shape[:2] == (240, 320) and np.asarray(frames[-1])[..., :3].std() > 5
+    image = matplotlib.image.imread(png)
+    assert image.shape[0] > 100 and image[..., :3].std() > 0.01
+
+
+def test_replay_errors_name_the_file_and_what_is_expected(model_zip, tmp_path):
+    with pytest.raises(FileNotFoundError, match="No model file at .*missing.zip"):
+        load_model(tmp_path / "missing.zip")
+    (tmp_path / "notes.zip").write_text("not a zip")
+    with pytest.raises(ValueError, match="notes.zip is not a model zip"):
+        load_model(tmp_path / "notes.zip")
+    with pytest.raises(SystemExit, match=r"nav2.zip was trained for observations Box.*\(30,\).*but quad_envs/MultiQuadNav-v0"):
+        main([str(model_zip), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones:3"])
+    with pytest.raises(SystemExit, match="--env-kwargs expects key:value pairs"):
+        main([str(model_zip), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones"])
