@@ -1,0 +1,135 @@
+"""Plots from SB3's ``progress.csv`` logs: learning curves over seeds, per-agent radar, similarity.
+
+    python -m sb3_multicritic.plots curves --run multi=logs/a,logs/b --run single=logs/c --key rollout/aggregated_reward --out curves.png
+    python -m sb3_multicritic.plots radar logs/a/progress.csv --out radar.png
+"""
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from quad_envs.rendering import save_figure
+
+STEP_KEY = "time/total_timesteps"
+
+
+def load_progress(path: str | Path) -> dict[str, np.ndarray]:
+    """
+    The columns of an SB3 ``progress.csv`` (a folder holding one works too), as float arrays (NaN where empty).
+
+    :raises FileNotFoundError: no such file
+    """
+    path = Path(path)
+    path = path / "progress.csv" if path.is_dir() else path
+    if not path.is_file():
+        raise FileNotFoundError(f"No progress.csv at {path}")
+    with path.open(newline="") as file:
+        rows = list(csv.DictReader(file))
+    columns = rows[0].keys() if rows else []
+    return {key: np.array([float(row[key]) if row[key] not in ("", None) else np.nan for row in rows]) for key in columns}
+
+
+def mean_curve(logs: list[dict[str, np.ndarray]], key: str, points: int = 100) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Mean and standard deviation over runs of ``key`` against the step count, on a common grid (linear interpolation).
+
+    :raises KeyError: a run has no ``key`` column
+    :return: steps, mean, std
+    """
+    for log in logs:
+        if key not in log:
+            raise KeyError(f"A run has no {key!r} column; it has {sorted(log)}")
+    curves = [(log[STEP_KEY], log[key]) for log in logs]
+    curves = [(steps[np.isfinite(values)], values[np.isfinite(values)]) for steps, values in curves]
+    end = min(steps[-1] for steps, _ in curves)
+    start = max(steps[0] for steps, _ in curves)
+    grid = np.linspace(start, end, points)
+    values = np.stack([np.interp(grid, steps, curve) for steps, curve in curves])
+    return grid, values.mean(axis=0), values.std(axis=0)
+
+
+def plot_learning_curves(runs: dict[str, list[str | Path]], key: str, path: str | Path, title: str | None = None) -> Path:
+    """
+    One line per label (the mean over its runs) with a band of one standard deviation.
+
+    :param runs: label to the progress.csv files (or their folders) of its seeds
+    :param key: the logged value to plot, e.g. ``rollout/aggregated_reward``, ``rollout/similarity``, ``rollout/ep_len_mean``
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for label, files in runs.items():
+        steps, mean, std = mean_curve([load_progress(file) for file in files], key)
+        ax.plot(steps, mean, label=f"{label} ({len(files)} runs)")
+        ax.fill_between(steps, mean - std, mean + std, alpha=0.25)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(key)
+    ax.set_title(title or key)
+    ax.legend()
+    return save_figure(fig, path)
+
+
+def per_agent_rewards(log: dict[str, np.ndarray]) -> np.ndarray:
+    """The ``rollout/ep_rew_<i>_mean`` columns, (rows, k)."""
+    k = 0
+    while f"rollout/ep_rew_{k}_mean" in log:
+        k += 1
+    if k == 0:
+        raise KeyError("No rollout/ep_rew_<i>_mean columns: was the run logged by MultiCriticPPO with a reward vector?")
+    return np.stack([log[f"rollout/ep_rew_{i}_mean"] for i in range(k)], axis=1)
+
+
+def plot_radar(early: np.ndarray, late: np.ndarray, path: str | Path, title: str = "per-agent reward") -> Path:
+    """The paper's radar plot: each agent's mean episode reward early and late in training, on one polar axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    k = len(early)
+    angles = np.linspace(0.0, 2.0 * np.pi, k, endpoint=False)
+    fig = plt.figure(figsize=(5, 5))
+    ax = fig.add_subplot(projection="polar")
+    for values, label in ((early, "early"), (late, "late")):
+        closed = np.append(values, values[0])
+        ax.plot(np.append(angles, angles[0]), closed, label=label)
+        ax.fill(np.append(angles, angles[0]), closed, alpha=0.2)
+    ax.set_xticks(angles)
+    ax.set_xticklabels([f"agent {i}" for i in range(k)])
+    ax.set_title(title)
+    ax.legend(loc="lower right")
+    return save_figure(fig, path)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(dest="command", required=True)
+    curves = commands.add_parser("curves", help="learning curves, mean and spread over seeds")
+    curves.add_argument("--run", action="append", required=True, help="label=dir_or_csv[,dir_or_csv...]")
+    curves.add_argument("--key", default="rollout/aggregated_reward")
+    curves.add_argument("--out", type=Path, default=Path("curves.png"))
+    radar = commands.add_parser("radar", help="per-agent rewards, first vs last logged row")
+    radar.add_argument("progress", type=Path)
+    radar.add_argument("--out", type=Path, default=Path("radar.png"))
+    args = parser.parse_args(argv)
+    if args.command == "curves":
+        runs = {}
+        for spec in args.run:
+            label, _, files = spec.partition("=")
+            if not files:
+                raise SystemExit(f"--run expects label=dir[,dir...], got {spec!r}")
+            runs[label] = files.split(",")
+        print(plot_learning_curves(runs, args.key, args.out))
+    else:
+        rewards = per_agent_rewards(load_progress(args.progress))
+        finite = rewards[np.isfinite(rewards).all(axis=1)]
+        print(plot_radar(finite[0], finite[-1], args.out))
+
+
+if __name__ == "__main__":
+    main()
