@@ -6,12 +6,13 @@ median steps/s and its ratio to PPO's median for the same k. ``--env toy`` (defa
 env, nearly free to step, so the table shows the algorithms' own cost; ``--env quad`` is
 ``quad_envs/MultiQuadNav-v0`` with k drones. Writes ``benchmarks/results/bench_train_<env>.json``.
 
-    python benchmarks/bench_train.py [--env toy] [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384]
+    python benchmarks/bench_train.py [--env toy] [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384] [--logging]
 """
 
 import argparse
 import json
 import platform
+import tempfile
 import time
 from pathlib import Path
 
@@ -21,9 +22,11 @@ from rich.console import Console
 from rich.table import Table
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
 
 from quad_envs import MultiQuadNavEnv
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
+from sb3_multicritic.common.callbacks import FleetMetricsCallback
 
 ALGOS = {
     "PPO (SB3)": (PPO, {}),
@@ -31,6 +34,8 @@ ALGOS = {
     "hybrid": (MultiCriticPPO, dict(critic="hybrid")),
     "multi": (MultiCriticPPO, dict(critic="multi")),
 }
+#: With --logging: "multi" again with a CSV logger and FleetMetricsCallback, to measure what logging costs.
+LOGGED = "multi + CSV log + FleetMetricsCallback"
 SETTINGS = dict(n_steps=2048, batch_size=64, n_epochs=10)  # SB3 PPO defaults
 N_ENVS = 8
 
@@ -42,12 +47,19 @@ def make_env(name: str, n_agents: int, seed: int):
     return make_vec_env(MultiQuadNavEnv, n_envs=N_ENVS, seed=seed, env_kwargs=dict(n_drones=n_agents))
 
 
-def steps_per_second(env_name: str, algo_class, algo_kwargs: dict, n_agents: int, timesteps: int, seed: int) -> float:
+def steps_per_second(
+    env_name: str, algo_class, algo_kwargs: dict, n_agents: int, timesteps: int, seed: int, logging: bool = False
+) -> float:
     """Steps/s of one ``learn(timesteps)`` from a fresh model (model construction excluded)."""
     env = make_env(env_name, n_agents, seed)
     model = algo_class("MlpPolicy", env, seed=seed, **SETTINGS, **algo_kwargs)
+    callback = None
+    if logging:
+        folder = tempfile.mkdtemp()
+        model.set_logger(configure(folder, ["csv"]))
+        callback = FleetMetricsCallback()
     start = time.perf_counter()
-    model.learn(timesteps)
+    model.learn(timesteps, callback=callback)
     elapsed = time.perf_counter() - start
     env.close()
     return model.num_timesteps / elapsed
@@ -59,31 +71,43 @@ def main() -> None:
     parser.add_argument("--agents", type=int, nargs="+", default=[2, 4, 8, 14])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--timesteps", type=int, default=16384)
+    parser.add_argument("--logging", action="store_true", help=f"also run {LOGGED!r}")
     parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
     output = args.output or Path(__file__).parent / "results" / f"bench_train_{args.env}.json"
     th.set_num_threads(1)
 
-    samples: dict[tuple[int, str], list[float]] = {(k, name): [] for k in args.agents for name in ALGOS}
+    configs = {name: (algo_class, algo_kwargs, False) for name, (algo_class, algo_kwargs) in ALGOS.items()}
+    if args.logging:
+        configs[LOGGED] = (MultiCriticPPO, dict(critic="multi"), True)
+    samples: dict[tuple[int, str], list[float]] = {(k, name): [] for k in args.agents for name in configs}
     for repeat in range(args.repeats):
         for k in args.agents:
-            for name, (algo_class, algo_kwargs) in ALGOS.items():
-                samples[(k, name)].append(steps_per_second(args.env, algo_class, algo_kwargs, k, args.timesteps, seed=repeat))
+            for name, (algo_class, algo_kwargs, logging) in configs.items():
+                samples[(k, name)].append(
+                    steps_per_second(args.env, algo_class, algo_kwargs, k, args.timesteps, seed=repeat, logging=logging)
+                )
 
     table = Table(title=f"Training steps/s, {args.env} env, {N_ENVS} envs, {SETTINGS}, median of {args.repeats}")
     table.add_column("k agents", justify="right")
-    for name in ALGOS:
+    for name in configs:
         table.add_column(f"{name} steps/s", justify="right")
-    for name in list(ALGOS)[1:]:
+    for name in list(configs)[1:]:
         table.add_column(f"{name} / PPO", justify="right")
+    if args.logging:
+        table.add_column("logged / multi", justify="right")
     rows = []
     for k in args.agents:
-        medians = {name: float(np.median(samples[(k, name)])) for name in ALGOS}
-        ratios = {name: medians[name] / medians["PPO (SB3)"] for name in list(ALGOS)[1:]}
-        rows.append(dict(n_agents=k, median_steps_per_s=medians, ratio_to_ppo=ratios,
-                         samples={name: samples[(k, name)] for name in ALGOS}))
-        table.add_row(str(k), *(f"{medians[name]:,.0f}" for name in ALGOS), *(f"{ratios[name]:.2f}x" for name in ratios))
-    Console().print(table)
+        medians = {name: float(np.median(samples[(k, name)])) for name in configs}
+        ratios = {name: medians[name] / medians["PPO (SB3)"] for name in list(configs)[1:]}
+        row = dict(n_agents=k, median_steps_per_s=medians, ratio_to_ppo=ratios, samples={name: samples[(k, name)] for name in configs})
+        cells = [*(f"{medians[name]:,.0f}" for name in configs), *(f"{ratios[name]:.2f}x" for name in ratios)]
+        if args.logging:
+            row["logging_ratio"] = medians[LOGGED] / medians["multi"]
+            cells.append(f"{row['logging_ratio']:.2f}x")
+        rows.append(row)
+        table.add_row(str(k), *cells)
+    Console(width=240).print(table)
 
     output.parent.mkdir(parents=True, exist_ok=True)
     result = dict(

@@ -1,6 +1,7 @@
 """The Bullet world of a fleet: one client, bodies created once and reset by moving them."""
 
 import itertools
+
 import numpy as np
 import pybullet as p
 

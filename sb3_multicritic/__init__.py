@@ -2,11 +2,23 @@
 
 import gymnasium as gym
 
-from sb3_multicritic.common.buffers import MultiCriticDictRolloutBuffer, MultiCriticRolloutBuffer
+from sb3_multicritic.common.buffers import (
+    MultiCriticDictRolloutBuffer,
+    MultiCriticRolloutBuffer,
+)
 from sb3_multicritic.common.envs import MultiAgentGoalEnv
-from sb3_multicritic.common.joint_envs import MultiTaskEnv, PettingZooJointEnv, make_mo_env, make_pettingzoo_env
+from sb3_multicritic.common.joint_envs import (
+    MultiTaskEnv,
+    PettingZooJointEnv,
+    make_mo_env,
+    make_pettingzoo_env,
+)
 from sb3_multicritic.common.metrics import similarity
-from sb3_multicritic.common.policies import MultiCriticCnnPolicy, MultiCriticMultiInputPolicy, MultiCriticPolicy
+from sb3_multicritic.common.policies import (
+    MultiCriticCnnPolicy,
+    MultiCriticMultiInputPolicy,
+    MultiCriticPolicy,
+)
 from sb3_multicritic.common.wrappers import VectorRewardWrapper
 from sb3_multicritic.ppo_multicritic import MultiCriticPPO
 

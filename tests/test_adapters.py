@@ -12,7 +12,14 @@ from mo_gymnasium.wrappers import LinearReward
 from mpe2 import simple_spread_v3
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_multicritic import MultiCriticPPO, MultiTaskEnv, PettingZooJointEnv, VectorRewardWrapper, make_mo_env, make_pettingzoo_env
+from sb3_multicritic import (
+    MultiCriticPPO,
+    MultiTaskEnv,
+    PettingZooJointEnv,
+    VectorRewardWrapper,
+    make_mo_env,
+    make_pettingzoo_env,
+)
 from sb3_multicritic.common.joint_envs import require
 
 

@@ -7,7 +7,12 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
-from sb3_multicritic.common.checkpoints import AtomicCheckpointCallback, save_atomically, train_with_checkpoints, vecnormalize_path
+from sb3_multicritic.common.checkpoints import (
+    AtomicCheckpointCallback,
+    save_atomically,
+    train_with_checkpoints,
+    vecnormalize_path,
+)
 
 MODEL_KWARGS = dict(policy="MlpPolicy", n_steps=64, batch_size=64, n_epochs=1, seed=0)
 

@@ -9,7 +9,13 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
-from quad_envs import ACTION_MODELS, WIND_MODES, MultiQuadNavEnv, QuadHoverEnv, QuadrotorModel
+from quad_envs import (
+    ACTION_MODELS,
+    WIND_MODES,
+    MultiQuadNavEnv,
+    QuadHoverEnv,
+    QuadrotorModel,
+)
 from quad_envs.rendering import plot_trajectories
 
 G = 9.81

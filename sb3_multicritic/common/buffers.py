@@ -8,7 +8,10 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_multicritic.common.type_aliases import MultiCriticDictRolloutBufferSamples, MultiCriticRolloutBufferSamples
+from sb3_multicritic.common.type_aliases import (
+    MultiCriticDictRolloutBufferSamples,
+    MultiCriticRolloutBufferSamples,
+)
 
 
 class MultiCriticRolloutBuffer(RolloutBuffer):

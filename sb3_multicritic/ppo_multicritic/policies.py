@@ -1,6 +1,10 @@
 """Policy aliases of :class:`~sb3_multicritic.MultiCriticPPO`."""
 
-from sb3_multicritic.common.policies import MultiCriticCnnPolicy, MultiCriticMultiInputPolicy, MultiCriticPolicy
+from sb3_multicritic.common.policies import (
+    MultiCriticCnnPolicy,
+    MultiCriticMultiInputPolicy,
+    MultiCriticPolicy,
+)
 
 MlpPolicy = MultiCriticPolicy
 CnnPolicy = MultiCriticCnnPolicy

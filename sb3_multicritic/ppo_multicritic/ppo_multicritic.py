@@ -13,16 +13,33 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.distributions import Distribution
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
-from stable_baselines3.common.utils import explained_variance, obs_as_tensor, safe_mean
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize, unwrap_vec_wrapper
+from stable_baselines3.common.utils import explained_variance, obs_as_tensor
+from stable_baselines3.common.vec_env import (
+    VecEnv,
+    VecEnvWrapper,
+    VecNormalize,
+    unwrap_vec_wrapper,
+)
 from torch.nn import functional as F
 
-from sb3_multicritic.common.buffers import MultiCriticDictRolloutBuffer, MultiCriticRolloutBuffer
+from sb3_multicritic.common.buffers import (
+    MultiCriticDictRolloutBuffer,
+    MultiCriticRolloutBuffer,
+)
 from sb3_multicritic.common.distributions import log_prob_per_dim, n_action_dims
 from sb3_multicritic.common.metrics import similarity
 from sb3_multicritic.common.policies import CRITIC_MODES, MultiCriticPolicy
-from sb3_multicritic.common.wrappers import alive_from_info, alive_from_infos, find_reward_vector, reward_vectors_from_infos
-from sb3_multicritic.ppo_multicritic.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+from sb3_multicritic.common.wrappers import (
+    alive_from_info,
+    alive_from_infos,
+    find_reward_vector,
+    reward_vectors_from_infos,
+)
+from sb3_multicritic.ppo_multicritic.policies import (
+    CnnPolicy,
+    MlpPolicy,
+    MultiInputPolicy,
+)
 
 SelfMultiCriticPPO = TypeVar("SelfMultiCriticPPO", bound="MultiCriticPPO")
 
