@@ -57,21 +57,42 @@ def plot_learning_curves(runs: dict[str, list[str | Path]], key: str, path: str 
     :param runs: label to the progress.csv files (or their folders) of its seeds
     :param key: the logged value to plot, e.g. ``rollout/aggregated_reward``, ``rollout/similarity``, ``rollout/ep_len_mean``
     """
+    return _plot_curves({label: [load_progress(file) for file in files] for label, files in runs.items()}, key, path, title)
+
+
+def _plot_curves(logs: dict[str, list[dict[str, np.ndarray]]], key: str, path: str | Path, title: str | None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for label, files in runs.items():
-        steps, mean, std = mean_curve([load_progress(file) for file in files], key)
-        ax.plot(steps, mean, label=f"{label} ({len(files)} runs)")
+    for label, label_logs in logs.items():
+        steps, mean, std = mean_curve(label_logs, key)
+        ax.plot(steps, mean, label=f"{label} ({len(label_logs)} runs)")
         ax.fill_between(steps, mean - std, mean + std, alpha=0.25)
     ax.set_xlabel("environment steps")
     ax.set_ylabel(key)
     ax.set_title(title or key)
     ax.legend()
     return save_figure(fig, path)
+
+
+def plot_learning_curves_from_logs(
+    runs: dict[str, list[list[dict[str, float]]]], key: str, path: str | Path, title: str | None = None
+) -> Path | None:
+    """
+    Like :func:`plot_learning_curves`, from already loaded rows (label to runs to rows); None when no run logged ``key``.
+    """
+    logs = {
+        label: [{name: np.array([row.get(name, np.nan) for row in rows]) for name in (STEP_KEY, key)} for rows in runs_ if rows]
+        for label, runs_ in runs.items()
+    }
+    logs = {label: [log for log in label_logs if np.isfinite(log[key]).any()] for label, label_logs in logs.items()}
+    logs = {label: label_logs for label, label_logs in logs.items() if label_logs}
+    if not logs:
+        return None
+    return _plot_curves(logs, key, path, title)
 
 
 def per_agent_rewards(log: dict[str, np.ndarray]) -> np.ndarray:

@@ -6,6 +6,7 @@ from typing import Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 
@@ -88,6 +89,7 @@ def train_with_checkpoints(
     save_freq: int,
     model_kwargs: dict[str, Any] | None = None,
     callback: BaseCallback | None = None,
+    logger: Logger | None = None,
     **learn_kwargs: Any,
 ) -> BaseAlgorithm:
     """
@@ -100,17 +102,22 @@ def train_with_checkpoints(
     :param save_freq: steps between checkpoints
     :param model_kwargs: arguments of a fresh model (``policy`` included), used when there is no checkpoint
     :param callback: more callbacks
+    :param logger: an SB3 logger for the model (e.g. ``configure(folder, ["csv"])``)
     :return: the trained model
     """
     checkpoint = AtomicCheckpointCallback(folder, save_freq)
     callbacks = CallbackList([checkpoint] + ([callback] if callback is not None else []))
     if not checkpoint.path.exists():
         model = algo_class(env=env, **(model_kwargs or {}))
+        if logger is not None:
+            model.set_logger(logger)
         return model.learn(total_timesteps, callback=callbacks, **learn_kwargs)
     stats = vecnormalize_path(checkpoint.path)
     if isinstance(env, VecNormalize) and stats.exists():
         loaded = VecNormalize.load(str(stats), env.venv)
         env.obs_rms, env.ret_rms = loaded.obs_rms, loaded.ret_rms
     model = algo_class.load(checkpoint.path, env=env)
+    if logger is not None:
+        model.set_logger(logger)
     remaining = max(0, total_timesteps - model.num_timesteps)
     return model.learn(remaining, callback=callbacks, reset_num_timesteps=False, **learn_kwargs)

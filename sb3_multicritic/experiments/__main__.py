@@ -1,0 +1,61 @@
+"""``python -m sb3_multicritic.experiments run|report``: the paper's critic-comparison grid and its report.
+
+    python -m sb3_multicritic.experiments run --profile quick --root results/quick
+    python -m sb3_multicritic.experiments run --profile paper --root results/paper --backend ray --ray-address auto
+    python -m sb3_multicritic.experiments report --root results/quick --out docs/results
+"""
+
+import argparse
+from collections import Counter
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from sb3_multicritic.experiments.grid import PROFILES, grid, run_grid
+from sb3_multicritic.experiments.report import write_report
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="run the grid (complete runs are skipped, interrupted ones resume)")
+    run.add_argument("--profile", choices=sorted(PROFILES), default="quick")
+    run.add_argument("--root", type=Path, required=True, help="results folder, one subfolder per run")
+    run.add_argument("--env-id")
+    run.add_argument("--n-drones", type=int, nargs="+")
+    run.add_argument("--critics", nargs="+", choices=["single", "hybrid", "multi"])
+    run.add_argument("--seeds", type=int)
+    run.add_argument("--timesteps", type=int, help="budget per run in env steps")
+    run.add_argument("--backend", choices=["local", "ray"], default="local")
+    run.add_argument("--workers", type=int, help="parallel runs (default: the number of cores)")
+    run.add_argument("--ray-address", help="an existing Ray cluster (default: a local instance)")
+    report = commands.add_parser("report", help="tables and figures from a results folder")
+    report.add_argument("--root", type=Path, required=True)
+    report.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    console = Console()
+
+    if args.command == "report":
+        console.print(f"wrote {write_report(args.root, args.out)}")
+        return
+    settings = dict(PROFILES[args.profile])
+    for key in ("env_id", "n_drones", "critics", "seeds", "timesteps"):
+        if getattr(args, key) is not None:
+            settings[key] = getattr(args, key)
+    specs = grid(**settings)
+    console.print(f"{len(specs)} runs of {settings['timesteps']:,} steps ({args.profile} profile) in {args.root}, {args.backend} backend")
+    results = run_grid(specs, args.root, backend=args.backend, workers=args.workers, ray_address=args.ray_address)
+    table = Table(title="grid")
+    for column in ("run", "status"):
+        table.add_column(column)
+    for result in results:
+        table.add_row(result["name"], result["status"] + (f": {result['error'].splitlines()[-1]}" if result["status"] == "failed" else ""))
+    console.print(table)
+    console.print(dict(Counter(result["status"] for result in results)))
+    if any(result["status"] == "failed" for result in results):
+        raise SystemExit(1)
+
+
+if __name__ == "__main__":
+    main()

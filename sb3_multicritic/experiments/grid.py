@@ -1,0 +1,194 @@
+"""The paper's experiment grid: env x number of drones x critic mode x seed, one folder per run.
+
+A run folder holds ``config.json``, ``logs/attempt_<k>/progress.csv`` (one per start, so a resumed run keeps its
+earlier log), ``checkpoint.zip`` while it trains, and at the end ``model.zip`` and ``metrics.json`` (written last:
+a run with ``metrics.json`` is complete and is skipped). A failed run leaves ``error.txt`` and the grid goes on.
+"""
+
+import json
+import os
+import traceback
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: ``quick`` fits the 2-core development machine in about an hour; ``paper`` is the paper's grid, for a cluster.
+PROFILES: dict[str, dict[str, Any]] = {
+    "quick": dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=[2, 4, 6], critics=["single", "hybrid", "multi"], seeds=5,
+                  timesteps=80_000),
+    "paper": dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=[2, 3, 4, 5, 6, 7, 10, 14], critics=["single", "hybrid", "multi"],
+                  seeds=8, timesteps=2_000_000),
+}
+#: rl_zoo3 keys of a zoo_configs entry that are not MultiCriticPPO arguments.
+_ZOO_ONLY = ("n_envs", "n_timesteps", "policy", "env_kwargs", "normalize")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One cell of the grid (one seed)."""
+
+    env_id: str
+    n_drones: int
+    critic: str
+    seed: int
+    timesteps: int
+    hyperparams: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
+    eval_episodes: int = 10
+
+    @property
+    def name(self) -> str:
+        """The run's folder, relative to the grid's root."""
+        return f"{self.env_id.replace('/', '-')}/n{self.n_drones}/{self.critic}/seed{self.seed}"
+
+
+def grid(env_id: str, n_drones: list[int], critics: list[str], seeds: int, timesteps: int,
+         hyperparams: dict[str, Any] | None = None, eval_episodes: int = 10) -> list[RunSpec]:
+    """
+    Every (n, critic, seed) run, seeds first so that an interrupted grid has comparable cells done.
+
+    :param hyperparams: MultiCriticPPO arguments (and ``n_envs``); default: the env's entry in ``zoo_configs/mcppo.yml``
+    """
+    hyperparams = zoo_hyperparams(env_id) if hyperparams is None else hyperparams
+    return [
+        RunSpec(env_id, n, critic, seed, int(timesteps), hyperparams, eval_episodes)
+        for seed in range(seeds) for n in n_drones for critic in critics
+    ]
+
+
+def zoo_hyperparams(env_id: str) -> dict[str, Any]:
+    """The env's entry of the shipped ``zoo_configs/mcppo.yml`` (empty if none), ``n_envs`` kept."""
+    import yaml
+
+    from sb3_multicritic.zoo import default_config
+
+    path = default_config("mcppo")
+    entry = (yaml.safe_load(path.read_text()) or {}).get(env_id, {}) if path else {}
+    return {key: value for key, value in entry.items() if key == "n_envs" or key not in _ZOO_ONLY and key != "critic"}
+
+
+def _write_json(path: Path, data: Any) -> None:
+    temporary = path.with_name(f".{path.name}.tmp")
+    temporary.write_text(json.dumps(data, indent=2))
+    os.replace(temporary, path)
+
+
+def run_one(spec: RunSpec, root: str | Path) -> dict[str, Any]:
+    """
+    Train, evaluate and record one run; skip it if complete, resume it from its checkpoint if interrupted.
+
+    :return: ``{"name", "status": "skipped" | "done" | "resumed" | "failed", ...}``
+    """
+    folder = Path(root) / spec.name
+    if (folder / "metrics.json").exists():
+        return dict(name=spec.name, status="skipped")
+    folder.mkdir(parents=True, exist_ok=True)
+    resumed = (folder / "checkpoint.zip").exists()
+    try:
+        metrics = _train_and_evaluate(spec, folder)
+    except Exception:  # a failed run is reported and the grid goes on
+        (folder / "error.txt").write_text(traceback.format_exc())
+        return dict(name=spec.name, status="failed", error=traceback.format_exc(limit=3))
+    (folder / "error.txt").unlink(missing_ok=True)
+    _write_json(folder / "metrics.json", metrics)
+    for leftover in ("checkpoint.zip", "checkpoint_vecnormalize.pkl"):  # model.zip is the final model
+        (folder / leftover).unlink(missing_ok=True)
+    return dict(name=spec.name, status="resumed" if resumed else "done")
+
+
+def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
+    import gymnasium as gym
+    import torch as th
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import configure
+
+    import quad_envs  # noqa: F401  (registers the env ids in worker processes)
+    from sb3_multicritic import MultiCriticPPO, similarity
+    from sb3_multicritic.common.callbacks import FleetMetricsCallback
+    from sb3_multicritic.common.checkpoints import (
+        save_atomically,
+        train_with_checkpoints,
+    )
+
+    th.set_num_threads(1)
+    _write_json(folder / "config.json", asdict(spec))
+    hyperparams = dict(spec.hyperparams)
+    n_envs = int(hyperparams.pop("n_envs", 4))
+    env_kwargs = dict(n_drones=spec.n_drones)
+    env = make_vec_env(spec.env_id, n_envs=n_envs, seed=spec.seed, env_kwargs=env_kwargs)
+    attempt = len(list((folder / "logs").glob("attempt_*"))) if (folder / "logs").exists() else 0
+    logger = configure(str(folder / "logs" / f"attempt_{attempt}"), ["csv"])
+    model_kwargs = dict(policy="MlpPolicy", critic=spec.critic, seed=spec.seed, **hyperparams)
+    save_freq = max(spec.timesteps // 10, 1)
+    model = train_with_checkpoints(MultiCriticPPO, env, spec.timesteps, folder, save_freq, model_kwargs=model_kwargs,
+                                   callback=FleetMetricsCallback(), logger=logger)
+    save_atomically(model, folder / "model.zip")
+
+    eval_env = gym.make(spec.env_id, **env_kwargs).unwrapped
+    returns, successes, collisions, at_target = [], [], [], []
+    for episode in range(spec.eval_episodes):
+        obs, _ = eval_env.reset(seed=1_000_000 + 1000 * spec.seed + episode)
+        total, collided, done, info = np.zeros(spec.n_drones), False, False, {}
+        while not done:
+            obs, _, terminated, truncated, info = eval_env.step(model.predict(obs, deterministic=True)[0])
+            total += info["reward_vector"]
+            collided |= bool(info["collided"].any())
+            done = terminated or truncated
+        returns.append(total)
+        successes.append(bool(info.get("is_success", False)))
+        collisions.append(collided)
+        at_target.append(float(np.mean(info["at_target"])))
+    eval_env.close()
+    mean_returns = np.mean(returns, axis=0)
+    rollout = model.n_steps * model.n_envs
+    return dict(
+        **asdict(spec),
+        num_timesteps=int(model.num_timesteps),
+        iterations=int(model.num_timesteps // rollout),
+        per_agent_return=mean_returns.tolist(),
+        aggregated_reward=float(mean_returns.sum()),
+        similarity=similarity(mean_returns),
+        success_rate=float(np.mean(successes)),
+        collision_rate=float(np.mean(collisions)),
+        at_target_rate=float(np.mean(at_target)),
+        episode_returns=[r.tolist() for r in returns],
+    )
+
+
+def run_grid(specs: list[RunSpec], root: str | Path, backend: str = "local", workers: int | None = None,
+             ray_address: str | None = None) -> list[dict[str, Any]]:
+    """
+    Run every spec: local worker processes (one torch thread each) or Ray tasks.
+
+    :param backend: ``"local"`` or ``"ray"``
+    :param workers: parallel runs (default: the number of cores)
+    :param ray_address: an existing Ray cluster (default: start a local instance)
+    :return: one status per spec, in order
+    """
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    workers = workers or os.cpu_count() or 1
+    if backend == "local":
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        if workers == 1:
+            return [run_one(spec, root) for spec in specs]
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            return list(pool.map(run_one, specs, [root] * len(specs)))
+    if backend == "ray":
+        from sb3_multicritic.common.joint_envs import require
+
+        ray = require("ray", "distributed")
+        started = not ray.is_initialized()
+        if started:
+            ray.init(address=ray_address, num_cpus=None if ray_address else workers, include_dashboard=False,
+                     log_to_driver=False)
+        try:
+            task = ray.remote(num_cpus=1)(run_one)
+            return ray.get([task.remote(spec, str(root)) for spec in specs])
+        finally:
+            if started:
+                ray.shutdown()
+    raise ValueError(f"Unknown backend {backend!r}: expected 'local' or 'ray'")

@@ -1,0 +1,128 @@
+"""The paper's tables and figures from a results folder written by :func:`~sb3_multicritic.experiments.grid.run_grid`."""
+
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+CRITIC_ORDER = ("single", "hybrid", "multi")
+
+
+def collect(root: str | Path) -> list[dict[str, Any]]:
+    """The ``metrics.json`` of every complete run below ``root``."""
+    return [json.loads(path.read_text()) for path in sorted(Path(root).glob("**/metrics.json"))]
+
+
+def progress_rows(run_folder: str | Path) -> list[dict[str, float]]:
+    """A run's logged rows over all its attempts, in step order (a resumed run has several)."""
+    rows = []
+    for path in sorted(Path(run_folder).glob("logs/attempt_*/progress.csv")):
+        with path.open(newline="") as file:
+            rows += [{k: float(v) for k, v in row.items() if v not in ("", None)} for row in csv.DictReader(file)]
+    return sorted(rows, key=lambda row: row.get("time/total_timesteps", 0.0))
+
+
+def summarize(runs: list[dict[str, Any]]) -> dict[tuple[str, int, str], dict[str, Any]]:
+    """Per (env, n, critic): mean, std, min, max of aggregated reward and similarity over seeds, and the rates."""
+    cells: dict[tuple[str, int, str], list[dict[str, Any]]] = defaultdict(list)
+    for run in runs:
+        cells[(run["env_id"], run["n_drones"], run["critic"])].append(run)
+    summary = {}
+    for key, cell in cells.items():
+        stats = {}
+        for metric in ("aggregated_reward", "similarity"):
+            values = np.array([run[metric] for run in cell])
+            stats[metric] = dict(mean=float(values.mean()), std=float(values.std()), min=float(values.min()), max=float(values.max()),
+                                 values=values.tolist())
+        stats.update(
+            seeds=len(cell),
+            iterations=float(np.mean([run["iterations"] for run in cell])),
+            success_rate=float(np.mean([run["success_rate"] for run in cell])),
+            collision_rate=float(np.mean([run["collision_rate"] for run in cell])),
+        )
+        summary[key] = stats
+    return summary
+
+
+def welch_p_value(a: list[float], b: list[float]) -> float:
+    """Two-sided Welch t-test p-value of two samples (NaN when a sample has fewer than two values)."""
+    from scipy import stats
+
+    if len(a) < 2 or len(b) < 2:
+        return float("nan")
+    return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+
+
+def markdown_tables(summary: dict[tuple[str, int, str], dict[str, Any]]) -> str:
+    """Tables I and II of the paper (aggregated reward, similarity), the rates, and multi vs single per n."""
+    keys = sorted(summary, key=lambda key: (key[0], key[1], CRITIC_ORDER.index(key[2]) if key[2] in CRITIC_ORDER else 9))
+    out = []
+    for metric, title in (("aggregated_reward", "Aggregated reward"), ("similarity", "Similarity")):
+        out += [f"### {title} (over seeds)", "", "| env | n | critic | seeds | mean | std | min | max | iterations |",
+                "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        for key in keys:
+            s, m = summary[key], summary[key][metric]
+            out.append(f"| {key[0]} | {key[1]} | {key[2]} | {s['seeds']} | {m['mean']:.4g} | {m['std']:.4g} | {m['min']:.4g} | "
+                       f"{m['max']:.4g} | {s['iterations']:.0f} |")
+        out.append("")
+    out += ["### Success and collisions (deterministic evaluation)", "", "| env | n | critic | success rate | collision rate |",
+            "| --- | ---: | --- | ---: | ---: |"]
+    out += [f"| {k[0]} | {k[1]} | {k[2]} | {summary[k]['success_rate']:.2f} | {summary[k]['collision_rate']:.2f} |" for k in keys]
+    out += ["", "### Multi vs single (Welch t-test on the aggregated reward)", "",
+            "| env | n | multi mean | single mean | ratio | p-value |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+    for env_id, n in sorted({(k[0], k[1]) for k in keys}):
+        multi, single = summary.get((env_id, n, "multi")), summary.get((env_id, n, "single"))
+        if multi and single:
+            a, b = multi["aggregated_reward"], single["aggregated_reward"]
+            ratio = a["mean"] / b["mean"] if b["mean"] else float("nan")
+            out.append(f"| {env_id} | {n} | {a['mean']:.4g} | {b['mean']:.4g} | {ratio:.2f} | {welch_p_value(a['values'], b['values']):.3g} |")
+    return "\n".join(out) + "\n"
+
+
+def write_report(root: str | Path, out: str | Path) -> Path:
+    """
+    ``report.md`` (the tables) and, per env and n, learning curves of the aggregated reward, the similarity and the
+    episode length (mean and spread over seeds, one line per critic) and radar plots, under ``out``.
+
+    :return: the path of ``report.md``
+    """
+    from sb3_multicritic.plots import plot_learning_curves_from_logs, plot_radar
+
+    root, out = Path(root), Path(out)
+    runs = collect(root)
+    if not runs:
+        raise FileNotFoundError(f"No complete run (metrics.json) below {root}")
+    summary = summarize(runs)
+    figures = []
+    for env_id, n in sorted({(run["env_id"], run["n_drones"]) for run in runs}):
+        by_critic: dict[str, list[list[dict[str, float]]]] = defaultdict(list)
+        for run in runs:
+            if (run["env_id"], run["n_drones"]) == (env_id, n):
+                by_critic[run["critic"]].append(progress_rows(root / _run_name(run)))
+        stem = f"{env_id.replace('/', '-')}_n{n}"
+        for key, label in (("rollout/aggregated_reward", "reward"), ("rollout/similarity", "similarity"), ("rollout/ep_len_mean", "episode_length")):
+            path = out / "figures" / f"{stem}_{label}.png"
+            if plot_learning_curves_from_logs(by_critic, key, path, title=f"{env_id}, n = {n}: {key}"):
+                figures.append(path)
+        for critic, logs in by_critic.items():
+            rewards = [np.array([[row.get(f"rollout/ep_rew_{i}_mean", np.nan) for i in range(n)] for row in log]) for log in logs]
+            finite = [r[np.isfinite(r).all(axis=1)] for r in rewards]
+            finite = [r for r in finite if len(r)]
+            if finite:
+                early, late = np.mean([r[0] for r in finite], axis=0), np.mean([r[-1] for r in finite], axis=0)
+                figures.append(plot_radar(early, late, out / "figures" / f"{stem}_{critic}_radar.png", title=f"n = {n}, {critic}"))
+    lines = ["# Results", "", markdown_tables(summary), "## Figures", ""]
+    lines += [f"![{path.stem}](figures/{path.name})" for path in figures]
+    out.mkdir(parents=True, exist_ok=True)
+    report = out / "report.md"
+    report.write_text("\n".join(lines) + "\n")
+    return report
+
+
+def _run_name(run: dict[str, Any]) -> str:
+    from sb3_multicritic.experiments.grid import RunSpec
+
+    return RunSpec(run["env_id"], run["n_drones"], run["critic"], run["seed"], run["timesteps"]).name

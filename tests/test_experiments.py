@@ -1,0 +1,102 @@
+"""The experiment grid: both backends, skipping and resuming, failures, and a report that matches the logs."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sb3_multicritic.common import callbacks
+from sb3_multicritic.experiments import (
+    RunSpec,
+    collect,
+    grid,
+    markdown_tables,
+    run_grid,
+    summarize,
+    write_report,
+)
+
+# A few thousand steps per run: rollouts of 2 x 64 steps.
+HYPERPARAMS = dict(n_envs=2, n_steps=64, batch_size=64, n_epochs=2)
+
+
+def tiny_grid(timesteps: int = 512) -> list[RunSpec]:
+    return grid("quad_envs/MultiQuadNav-v0", [2], ["single", "multi"], seeds=2, timesteps=timesteps, hyperparams=HYPERPARAMS,
+                eval_episodes=2)
+
+
+def by_hand_similarity(vector):
+    vector = np.asarray(vector, dtype=float)
+    cosine = vector.sum() / (np.linalg.norm(vector) * np.sqrt(len(vector)))
+    return 1.0 - abs(1.0 - cosine)
+
+
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_tiny_grid_runs_and_its_report_has_every_row(tmp_path, backend):
+    results = run_grid(tiny_grid(), tmp_path / "results", backend=backend, workers=2)
+    assert [r["status"] for r in results] == ["done"] * 4
+    runs = collect(tmp_path / "results")
+    assert len(runs) == 4 and all(run["num_timesteps"] == 512 for run in runs)
+    for run in runs:  # the metrics are the run's own evaluation episodes
+        np.testing.assert_allclose(run["per_agent_return"], np.mean(run["episode_returns"], axis=0))
+        assert run["aggregated_reward"] == pytest.approx(sum(run["per_agent_return"]))
+        assert run["similarity"] == pytest.approx(by_hand_similarity(run["per_agent_return"]))
+    report = write_report(tmp_path / "results", tmp_path / "report").read_text()
+    for critic in ("single", "multi"):
+        assert report.count(f"| quad_envs/MultiQuadNav-v0 | 2 | {critic} | 2 |") == 2  # in both tables
+    assert "| quad_envs/MultiQuadNav-v0 | 2 | " in report.split("Welch")[1]
+    assert (tmp_path / "report" / "figures" / "quad_envs-MultiQuadNav-v0_n2_reward.png").exists()
+
+
+def test_summary_numbers_equal_a_hand_computation(tmp_path):
+    run_grid(tiny_grid(), tmp_path, workers=2)
+    runs = collect(tmp_path)
+    summary = summarize(runs)
+    tables = markdown_tables(summary)
+    for critic in ("single", "multi"):
+        values = np.array([run["aggregated_reward"] for run in runs if run["critic"] == critic])
+        similarities = np.array([by_hand_similarity(run["per_agent_return"]) for run in runs if run["critic"] == critic])
+        cell = summary[("quad_envs/MultiQuadNav-v0", 2, critic)]
+        assert cell["aggregated_reward"]["mean"] == pytest.approx(values.mean())
+        assert cell["aggregated_reward"]["std"] == pytest.approx(values.std())
+        assert cell["aggregated_reward"]["min"] == pytest.approx(values.min())
+        assert cell["similarity"]["mean"] == pytest.approx(similarities.mean())
+        assert f"| {values.mean():.4g} | {values.std():.4g} | {values.min():.4g} | {values.max():.4g} |" in tables
+
+
+def test_a_killed_grid_run_again_finishes_only_what_was_missing(tmp_path, monkeypatch):
+    specs = tiny_grid()
+    original = callbacks.FleetMetricsCallback._on_step
+    calls = {"n": 0}
+
+    def killed_half_way(self):
+        if self.model.num_timesteps >= 300 and "multi/seed0" in str(self.logger.dir):
+            raise KeyboardInterrupt  # the grid is killed in the middle of the second run
+        calls["n"] += 1
+        return original(self)
+
+    monkeypatch.setattr(callbacks.FleetMetricsCallback, "_on_step", killed_half_way)
+    with pytest.raises(KeyboardInterrupt):
+        run_grid(specs, tmp_path, workers=1)
+    monkeypatch.setattr(callbacks.FleetMetricsCallback, "_on_step", original)
+    interrupted = tmp_path / specs[1].name
+    assert (interrupted / "checkpoint.zip").exists() and not (interrupted / "metrics.json").exists()
+
+    results = run_grid(specs, tmp_path, workers=1)
+    assert [r["status"] for r in results] == ["skipped", "resumed", "done", "done"]
+    resumed = json.loads((interrupted / "metrics.json").read_text())
+    assert resumed["num_timesteps"] == 512  # the same as the uninterrupted runs
+    assert len(list((interrupted / "logs").glob("attempt_*"))) == 2
+    assert [r["status"] for r in run_grid(specs, tmp_path, workers=1)] == ["skipped"] * 4
+
+
+def test_a_failed_run_is_reported_and_the_others_go_on(tmp_path):
+    specs = [RunSpec("NoSuchEnv-v0", 2, "multi", 0, 256, HYPERPARAMS, 1), *tiny_grid(256)[:1]]
+    results = run_grid(specs, tmp_path, workers=1)
+    assert results[0]["status"] == "failed" and "NoSuchEnv" in (tmp_path / specs[0].name / "error.txt").read_text()
+    assert results[1]["status"] == "done"
+
+
+def test_bad_backend(tmp_path):
+    with pytest.raises(ValueError, match="Unknown backend 'slurm'"):
+        run_grid([], tmp_path, backend="slurm")
