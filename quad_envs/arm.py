@@ -60,7 +60,8 @@ class ArmEnv(gym.Env, EzPickle):
         max_joint_speed: float = 1.5,
         render_mode: str | None = None,
     ):
-        EzPickle.__init__(self, physics_hz, control_hz, episode_seconds, period, radius, max_joint_speed, render_mode)
+        EzPickle.__init__(self, physics_hz=physics_hz, control_hz=control_hz, episode_seconds=episode_seconds, period=period,
+                          radius=radius, max_joint_speed=max_joint_speed, render_mode=render_mode)
         if not isinstance(control_hz, (int, np.integer)) or control_hz < 1 or physics_hz % control_hz != 0:
             raise ValueError(f"physics_hz={physics_hz} must be a multiple of control_hz={control_hz} (positive integers)")
         if render_mode not in (None, "rgb_array"):

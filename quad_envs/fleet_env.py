@@ -28,6 +28,7 @@ class QuadFleetEnv(gym.Env, EzPickle):
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 30}
     model = QuadrotorModel()
+    target_radius = 0.15  # m: a drone closer than this to its target is at its target
 
     def __init__(
         self,
@@ -49,10 +50,12 @@ class QuadFleetEnv(gym.Env, EzPickle):
         render_mode: str | None = None,
         render_size: tuple[int, int] = (320, 240),
     ):
-        EzPickle.__init__(
-            self, n_drones, action_model, physics_hz, control_hz, episode_seconds, wind, wind_strength, drag_coefficient,
-            collision_mode, collision_model, safety_radius, join_steps, arena_half_width, arena_height, max_speed,
-            render_mode, render_size,
+        EzPickle.__init__(  # by keyword, so that subclasses with other positional arguments unpickle too
+            self, n_drones=n_drones, action_model=action_model, physics_hz=physics_hz, control_hz=control_hz,
+            episode_seconds=episode_seconds, wind=wind, wind_strength=wind_strength, drag_coefficient=drag_coefficient,
+            collision_mode=collision_mode, collision_model=collision_model, safety_radius=safety_radius,
+            join_steps=join_steps, arena_half_width=arena_half_width, arena_height=arena_height, max_speed=max_speed,
+            render_mode=render_mode, render_size=render_size,
         )
         _check_choice("action_model", action_model, ACTION_MODELS)
         _check_choice("wind", wind, WIND_MODES)
@@ -336,8 +339,6 @@ class QuadFleetEnv(gym.Env, EzPickle):
         for name, value in terms.items():
             info[f"reward_{name}"] = value
         return info
-
-    target_radius = 0.15
 
     # ------------------------------------------------------------------ rendering
 

@@ -65,8 +65,10 @@ def replay(
         if done:
             break
     fps = env.metadata.get("render_fps", 30) / frame_every
-    if gif is not None:
-        imageio.mimsave(gif, frames, duration=1000.0 / fps, loop=0) if str(gif).endswith(".gif") else imageio.mimsave(gif, frames, fps=fps)
+    if gif is not None and str(gif).endswith(".gif"):
+        imageio.mimsave(gif, frames, duration=1000.0 / fps, loop=0)
+    elif gif is not None:  # .mp4 and other video formats, through imageio's ffmpeg plugin
+        imageio.mimsave(gif, frames, fps=fps)
     if png is not None:
         plot_trajectories(np.stack(positions), png, targets=getattr(unwrapped, "targets", None), collisions=collisions,
                           control_hz=getattr(unwrapped, "control_hz", 30.0), title=f"{type(model).__name__}, {steps} steps")

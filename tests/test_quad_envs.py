@@ -9,13 +9,7 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
-from quad_envs import (
-    ACTION_MODELS,
-    WIND_MODES,
-    MultiQuadNavEnv,
-    QuadHoverEnv,
-    QuadrotorModel,
-)
+from quad_envs import ACTION_MODELS, WIND_MODES, ArmEnv, MultiQuadNavEnv, QuadHoverEnv, QuadrotorModel
 from quad_envs.rendering import plot_trajectories
 
 G = 9.81
@@ -76,6 +70,14 @@ def test_pickles_and_same_seed_same_trajectory():
     np.testing.assert_array_equal(trajectory(env), trajectory(clone))
     other = trajectory(MultiQuadNavEnv(n_drones=2, wind="turbulence"))
     np.testing.assert_array_equal(trajectory(env), other)
+
+
+@pytest.mark.parametrize("make", [lambda: QuadHoverEnv(wind="gusts"), lambda: ArmEnv(period=3.0)], ids=["hover", "arm"])
+def test_every_env_pickles_with_its_arguments(make):
+    env = make()
+    clone = pickle.loads(pickle.dumps(env))
+    assert type(clone) is type(env) and clone.action_space == env.action_space
+    np.testing.assert_array_equal(env.reset(seed=1)[0], clone.reset(seed=1)[0])
 
 
 def test_runs_in_subproc_vec_env():
