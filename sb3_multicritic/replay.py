@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("model", type=Path, help="a zip saved by MultiCriticPPO or PPO")
     parser.add_argument("--env", required=True, help="env id")
     parser.add_argument("--env-kwargs", nargs="*", default=[], help="key:value pairs (YAML values), e.g. n_drones:8")
-    parser.add_argument("--gif", type=Path)
+    parser.add_argument("--gif", "--video", dest="gif", type=Path, help="frames to a .gif, or a .mp4 (imageio-ffmpeg)")
     parser.add_argument("--png", type=Path)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)

@@ -40,3 +40,12 @@ def test_replay_errors_name_the_file_and_what_is_expected(model_zip, tmp_path):
         main([str(model_zip), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones:3"])
     with pytest.raises(SystemExit, match="--env-kwargs expects key:value pairs"):
         main([str(model_zip), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones"])
+
+
+def test_replay_writes_an_mp4(model_zip, tmp_path):
+    pytest.importorskip("imageio_ffmpeg")
+    video = tmp_path / "replay.mp4"
+    main([str(model_zip), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones:2", "episode_seconds:1.0",
+          "--video", str(video)])
+    frames = imageio.mimread(video)
+    assert len(frames) >= 2 and np.asarray(frames[0]).shape[:2] == (240, 320)
