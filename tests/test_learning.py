@@ -41,3 +41,24 @@ def test_each_mode_learns_the_toy_env(critic):
     per_agent_random = _episode_returns(lambda obs, env: env.action_space.sample(), n, seed=1000).mean(axis=0)
     per_agent_trained = _episode_returns(lambda obs, env: model.predict(obs, deterministic=True)[0], n, seed=1000).mean(axis=0)
     assert np.all(per_agent_trained > 0.5 * per_agent_random), (per_agent_trained, per_agent_random)
+
+
+@pytest.mark.slow
+def test_multi_critic_learns_eight_imbalanced_agents():
+    """A longer run (slow): 8 agents, agent 0's reward 10x; every agent ends far closer to its goal than at random."""
+    kwargs = dict(n_agents=8, reward_scales=[10.0] + [1.0] * 7)
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=8, seed=0, env_kwargs=kwargs)
+    model = MultiCriticPPO("MlpPolicy", env, critic="multi", n_steps=256, batch_size=256, seed=0)
+    model.learn(150_000)
+    evaluation = MultiAgentGoalEnv(**kwargs)
+    returns = []
+    for episode in range(20):
+        obs, _ = evaluation.reset(seed=2000 + episode)
+        total, done = np.zeros(8), False
+        while not done:
+            obs, _, terminated, truncated, info = evaluation.step(model.predict(obs, deterministic=True)[0])
+            total += info["reward_vector"]
+            done = terminated or truncated
+        returns.append(total / np.array(kwargs["reward_scales"]))  # per-agent distances, unscaled
+    per_agent = np.mean(returns, axis=0)
+    assert np.all(per_agent > -20.0), per_agent  # a random policy scores about -34 per agent
