@@ -16,7 +16,9 @@ sb3_multicritic/MultiAgentGoal-v0:
   batch_size: 256
   critic: multi
 
-# 4-drone navigation, direction commands. Untuned.
+# 4-drone navigation, direction commands. Measured (seed 0, 2M steps, about 50 min on one core; then
+# python -m sb3_multicritic.evaluation MODEL --env quad_envs/MultiQuadNav-v0 --episodes 50): 75.5% of drones at
+# their targets, 26% of episodes with a collision, 74% successful. The bar (90% / 5%) is not reached yet.
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e6

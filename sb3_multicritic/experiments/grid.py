@@ -12,8 +12,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 #: ``quick`` fits the 2-core development machine in about an hour; ``paper`` is the paper's grid, for a cluster.
 PROFILES: dict[str, dict[str, Any]] = {
     "quick": dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=[2, 4, 6], critics=["single", "hybrid", "multi"], seeds=5,
@@ -104,12 +102,10 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     from stable_baselines3.common.logger import configure
 
     import quad_envs  # noqa: F401  (registers the env ids in worker processes)
-    from sb3_multicritic import MultiCriticPPO, similarity
+    from sb3_multicritic import MultiCriticPPO
     from sb3_multicritic.common.callbacks import FleetMetricsCallback
-    from sb3_multicritic.common.checkpoints import (
-        save_atomically,
-        train_with_checkpoints,
-    )
+    from sb3_multicritic.common.checkpoints import save_atomically, train_with_checkpoints
+    from sb3_multicritic.evaluation import evaluate
 
     th.set_num_threads(1)
     _write_json(folder / "config.json", asdict(spec))
@@ -126,34 +122,10 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     save_atomically(model, folder / "model.zip")
 
     eval_env = gym.make(spec.env_id, **env_kwargs).unwrapped
-    returns, successes, collisions, at_target = [], [], [], []
-    for episode in range(spec.eval_episodes):
-        obs, _ = eval_env.reset(seed=1_000_000 + 1000 * spec.seed + episode)
-        total, collided, done, info = np.zeros(spec.n_drones), False, False, {}
-        while not done:
-            obs, _, terminated, truncated, info = eval_env.step(model.predict(obs, deterministic=True)[0])
-            total += info["reward_vector"]
-            collided |= bool(info["collided"].any())
-            done = terminated or truncated
-        returns.append(total)
-        successes.append(bool(info.get("is_success", False)))
-        collisions.append(collided)
-        at_target.append(float(np.mean(info["at_target"])))
+    metrics = evaluate(model, eval_env, spec.eval_episodes, seed=1_000_000 + 1000 * spec.seed)
     eval_env.close()
-    mean_returns = np.mean(returns, axis=0)
     rollout = model.n_steps * model.n_envs
-    return dict(
-        **asdict(spec),
-        num_timesteps=int(model.num_timesteps),
-        iterations=int(model.num_timesteps // rollout),
-        per_agent_return=mean_returns.tolist(),
-        aggregated_reward=float(mean_returns.sum()),
-        similarity=similarity(mean_returns),
-        success_rate=float(np.mean(successes)),
-        collision_rate=float(np.mean(collisions)),
-        at_target_rate=float(np.mean(at_target)),
-        episode_returns=[r.tolist() for r in returns],
-    )
+    return dict(**asdict(spec), num_timesteps=int(model.num_timesteps), iterations=int(model.num_timesteps // rollout), **metrics)
 
 
 def run_grid(specs: list[RunSpec], root: str | Path, backend: str = "local", workers: int | None = None,

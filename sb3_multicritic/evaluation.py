@@ -1,0 +1,82 @@
+"""Evaluate a trained model on an env: per-agent returns, aggregated reward, similarity, and, for the
+quadcopter fleets, the share of drones at their targets and of episodes with a collision.
+
+    python -m sb3_multicritic.evaluation runs/mcppo_nav4/model.zip --env quad_envs/MultiQuadNav-v0 --episodes 50
+"""
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from sb3_multicritic.common.metrics import similarity
+
+
+def evaluate(model: BaseAlgorithm, env: gym.Env, episodes: int, seed: int = 0, deterministic: bool = True) -> dict[str, Any]:
+    """
+    Play ``episodes`` episodes (reset seeds ``seed``, ``seed + 1``, ...).
+
+    :return: ``per_agent_return`` (mean over episodes), ``aggregated_reward``, ``similarity``, ``success_rate``
+        (``info["is_success"]`` at the end), ``collision_rate`` (episodes with any ``info["collided"]``),
+        ``at_target_rate`` (mean of ``info["at_target"]`` at the end), ``episode_returns``, ``mean_length``
+    """
+    returns, successes, collisions, at_target, lengths = [], [], [], [], []
+    for episode in range(episodes):
+        obs, info = env.reset(seed=seed + episode)
+        total, collided, done, length = None, False, False, 0
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(model.predict(obs, deterministic=deterministic)[0])
+            vector = np.asarray(info.get("reward_vector", [reward]), dtype=np.float64)
+            total = vector if total is None else total + vector
+            collided |= bool(np.any(info.get("collided", False)))
+            length += 1
+            done = terminated or truncated
+        returns.append(total)
+        successes.append(bool(info.get("is_success", False)))
+        collisions.append(collided)
+        at_target.append(float(np.mean(info["at_target"])) if "at_target" in info else float("nan"))
+        lengths.append(length)
+    mean_returns = np.mean(returns, axis=0)
+    return dict(
+        per_agent_return=mean_returns.tolist(),
+        aggregated_reward=float(mean_returns.sum()),
+        similarity=similarity(mean_returns),
+        success_rate=float(np.mean(successes)),
+        collision_rate=float(np.mean(collisions)),
+        at_target_rate=float(np.mean(at_target)),
+        mean_length=float(np.mean(lengths)),
+        episode_returns=[r.tolist() for r in returns],
+    )
+
+
+def main(argv: list[str] | None = None) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    import quad_envs  # noqa: F401  (registers quad_envs/...)
+    from sb3_multicritic.replay import load_model, parse_key_values
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("model", type=Path)
+    parser.add_argument("--env", required=True)
+    parser.add_argument("--env-kwargs", nargs="*", default=[], help="key:value pairs, e.g. n_drones:8")
+    parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--seed", type=int, default=500_000)
+    args = parser.parse_args(argv)
+    model = load_model(args.model)
+    env = gym.make(args.env, **parse_key_values(args.env_kwargs)).unwrapped
+    result = evaluate(model, env, args.episodes, seed=args.seed)
+    table = Table(title=f"{args.model} on {args.env}, {args.episodes} episodes, deterministic")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for key in ("aggregated_reward", "similarity", "at_target_rate", "collision_rate", "success_rate", "mean_length"):
+        table.add_row(key, f"{result[key]:.3f}")
+    table.add_row("per_agent_return", " ".join(f"{value:.1f}" for value in result["per_agent_return"]))
+    Console().print(table)
+
+
+if __name__ == "__main__":
+    main()
