@@ -120,8 +120,9 @@ def test_vector_reward_wrapper_is_exact():
     reference = mo_gymnasium.make("mo-mountaincarcontinuous-v0")
     wrapped.reset(seed=3)
     reference.reset(seed=3)
-    rng, total, done = np.random.default_rng(0), np.zeros(2), False
+    rng, total, done, steps = np.random.default_rng(0), np.zeros(2), False, 0
     while not done:
+        steps += 1
         action = rng.uniform(-1, 1, (1,)).astype(np.float32)
         _, reward, terminated, truncated, info = wrapped.step(action)
         _, expected, *_ = reference.step(action)
@@ -130,7 +131,7 @@ def test_vector_reward_wrapper_is_exact():
         total += expected
         done = terminated or truncated
     np.testing.assert_allclose(info["episode_vector"]["r"], total, rtol=1e-6)
-    assert info["episode_vector"]["l"] == 999 or terminated
+    assert info["episode_vector"]["l"] == steps
 
 
 def test_vector_reward_wrapper_accepts_linear_reward():
