@@ -32,7 +32,8 @@ class MultiQuadNavEnv(QuadFleetEnv):
     """
     ## Description
     ``n_drones`` Crazyflie-class quadrotors (PyBullet, 240 Hz physics) must each fly to their own target
-    without colliding. Starts and targets are drawn per episode, at least ``2 safety_radius + 0.1`` m apart.
+    without colliding. Starts and targets are drawn per episode, at least ``2 safety_radius + proximity_margin
+    + 0.1`` m apart (so that drones hovering at their targets are clear of each other's proximity zone).
     One joint action controls the fleet; each drone's reward is its own (the reward vector).
 
     ## Action Space
@@ -47,7 +48,9 @@ class MultiQuadNavEnv(QuadFleetEnv):
 
     ## Rewards
     Per drone (each term also in ``info["reward_<term>"]``): ``progress`` 10 x the decrease of the distance to
-    its target; ``target`` +1 per step within ``target_radius`` (0.15 m); ``collision`` -10; ``crash`` -10;
+    its target; ``target`` +1 per step within ``target_radius`` (0.15 m); ``proximity`` -``proximity_penalty``
+    x the sum over the other drones of how far each has entered the drone's proximity zone (1 at the collision
+    distance ``2 safety_radius``, 0 at ``2 safety_radius + proximity_margin``); ``collision`` -10; ``crash`` -10;
     ``attitude`` -0.1 tilt^2. The scalar reward is the sum over drones; the vector is ``info["reward_vector"]``.
 
     ## Episode End
@@ -62,18 +65,29 @@ class MultiQuadNavEnv(QuadFleetEnv):
     a divisor of ``physics_hz``), ``episode_seconds`` (8), ``wind`` ("none" | "constant" | "gusts" |
     "turbulence") and ``wind_strength`` (m/s), ``drag_coefficient`` (kg/s, airspeed drag), ``collision_mode``
     ("end" | "remove"), ``collision_model`` ("sphere" | "bullet" | "both"), ``safety_radius`` (m),
-    ``join_steps`` (per drone, the step it joins at; 0 = from the start), ``arena_half_width`` (m, default
-    1 + 0.25 sqrt(n)), ``arena_height`` (m), ``max_speed`` (m/s), ``render_mode``, ``render_size``.
+    ``proximity_margin`` (m, 0.2) and ``proximity_penalty`` (1.0; 0 turns the term off), ``join_steps`` (per
+    drone, the step it joins at; 0 = from the start), ``arena_half_width`` (m, default 1 + 0.25 sqrt(n)),
+    ``arena_height`` (m), ``max_speed`` (m/s), ``render_mode``, ``render_size``.
 
     ## Version History
     * v0: initial version
     """
 
+    def __init__(self, *args: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        for name, value in (("proximity_margin", proximity_margin), ("proximity_penalty", proximity_penalty)):
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if proximity_penalty > 0 and proximity_margin == 0:
+            raise ValueError("proximity_margin must be > 0 when proximity_penalty > 0 (the width of the proximity zone, m)")
+        self.proximity_margin, self.proximity_penalty = float(proximity_margin), float(proximity_penalty)
+        self._ezpickle_kwargs.update(proximity_margin=proximity_margin, proximity_penalty=proximity_penalty)
+
     def _draw_starts_and_targets(self) -> tuple[np.ndarray, np.ndarray]:
         margin = 0.3
         low = np.array([-self.arena_half_width + margin, -self.arena_half_width + margin, 0.5])
         high = np.array([self.arena_half_width - margin, self.arena_half_width - margin, min(1.5, self.arena_height - margin)])
-        separation = 2.0 * self.safety_radius + 0.1
+        separation = 2.0 * self.safety_radius + self.proximity_margin + 0.1
         starts = draw_separated(self.np_random, self.n_drones, low, high, separation)
         targets = draw_separated(self.np_random, self.n_drones, low, high, separation)
         return starts, targets
@@ -83,7 +97,21 @@ class MultiQuadNavEnv(QuadFleetEnv):
         return {
             "progress": 10.0 * (previous_distance - current),
             "target": (current < self.target_radius).astype(float),
+            "proximity": -self.proximity_penalty * self._proximity(),
             "collision": -10.0 * events["collided"],
             "crash": -10.0 * events["crashed"],
             "attitude": -0.1 * self._tilt() ** 2,
         }
+
+    def _proximity(self) -> np.ndarray:
+        """Per drone, the sum over the other alive drones of their depth in its proximity zone, each in [0, 1]."""
+        depth = np.zeros(self.n_drones)
+        if self.proximity_penalty == 0 or self.n_drones == 1:
+            return depth
+        rows, cols = self._pair_rows, self._pair_cols
+        distance = np.sqrt(((self.positions[rows] - self.positions[cols]) ** 2).sum(axis=1))
+        pair_depth = np.clip(1.0 - (distance - 2.0 * self.safety_radius) / self.proximity_margin, 0.0, 1.0)
+        pair_depth *= self.alive[rows] & self.alive[cols]
+        np.add.at(depth, rows, pair_depth)
+        np.add.at(depth, cols, pair_depth)
+        return depth

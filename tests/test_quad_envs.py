@@ -48,7 +48,7 @@ def test_reward_vector_convention_and_info():
     _, reward, _, _, info = env.step(env.action_space.sample())
     assert env.reward_space.shape == (3,)
     assert reward == pytest.approx(float(info["reward_vector"].sum()), rel=1e-5, abs=1e-6)
-    terms = sum(info[f"reward_{name}"] for name in ("progress", "target", "collision", "crash", "attitude"))
+    terms = sum(info[f"reward_{name}"] for name in ("progress", "target", "proximity", "collision", "crash", "attitude"))
     np.testing.assert_allclose(terms, info["reward_vector"], rtol=1e-5, atol=1e-6)
     for key in ("alive", "collided", "crashed", "at_target", "distance_to_target", "collision_pairs", "positions"):
         assert key in info
@@ -72,11 +72,20 @@ def test_pickles_and_same_seed_same_trajectory():
     np.testing.assert_array_equal(trajectory(env), other)
 
 
-@pytest.mark.parametrize("make", [lambda: QuadHoverEnv(wind="gusts"), lambda: ArmEnv(period=3.0)], ids=["hover", "arm"])
-def test_every_env_pickles_with_its_arguments(make):
+@pytest.mark.parametrize(
+    ("make", "attribute", "value"),
+    [
+        (lambda: QuadHoverEnv(n_drones=2, wind="gusts"), "n_drones", 2),
+        (lambda: ArmEnv(period=3.0), "period", 3.0),
+        (lambda: MultiQuadNavEnv(proximity_penalty=0.5), "proximity_penalty", 0.5),
+    ],
+    ids=["hover", "arm", "nav"],
+)
+def test_every_env_pickles_with_its_arguments(make, attribute, value):
     env = make()
     clone = pickle.loads(pickle.dumps(env))
     assert type(clone) is type(env) and clone.action_space == env.action_space
+    assert getattr(clone, attribute) == value
     np.testing.assert_array_equal(env.reset(seed=1)[0], clone.reset(seed=1)[0])
 
 
@@ -234,6 +243,26 @@ def test_drones_further_apart_than_the_safety_distance_never_collide():
     assert not any(info["collided"].any() for info in infos)
 
 
+@pytest.mark.parametrize("penalty", [0.0, 1.0, 2.5])
+def test_proximity_penalty_is_the_depth_in_the_proximity_zone(penalty):
+    # Drones 0 and 1 are 0.35 m apart: 0.15 m into the 0.2 m zone that starts at 2 x 0.1 m, i.e. depth 0.25.
+    env = MultiQuadNavEnv(n_drones=3, arena_half_width=3.0, proximity_penalty=penalty)
+    starts = [[0.0, 0.0, 1.0], [0.35, 0.0, 1.0], [2.0, 2.0, 1.0]]
+    env.reset(seed=0, options=dict(starts=starts, targets=starts))
+    info = env.step(np.zeros(9, dtype=np.float32))[4]
+    np.testing.assert_allclose(info["reward_proximity"], [-0.25 * penalty, -0.25 * penalty, 0.0], atol=2e-3)
+    assert not info["collided"].any()
+
+
+def test_drawn_starts_and_targets_are_clear_of_each_others_proximity_zone():
+    env = MultiQuadNavEnv(n_drones=6, proximity_margin=0.3)
+    for seed in range(20):
+        env.reset(seed=seed)
+        for points in (env.starts, env.targets):
+            gaps = np.linalg.norm(points[:, None] - points[None], axis=-1)[np.triu_indices(6, k=1)]
+            assert gaps.min() >= 2 * 0.1 + 0.3 + 0.1
+
+
 def test_drones_join_during_the_episode():
     env = MultiQuadNavEnv(n_drones=2, join_steps=[0, 5])
     obs, info = env.reset(seed=0)
@@ -279,6 +308,8 @@ def test_random_actions_ten_thousand_steps_at_fourteen_drones():
         (dict(wind_strength=-1.0), "wind_strength must be a finite number >= 0"),
         (dict(join_steps=[0]), "join_steps must give 2 step numbers"),
         (dict(n_drones=40, arena_half_width=0.4), "Cannot place 40 drones"),
+        (dict(proximity_penalty=-1.0), "proximity_penalty must be a finite number >= 0, got -1.0"),
+        (dict(proximity_margin=0.0), "proximity_margin must be > 0 when proximity_penalty > 0"),
     ],
 )
 def test_bad_settings(kwargs, match):

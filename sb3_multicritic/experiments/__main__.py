@@ -40,11 +40,12 @@ def main(argv: list[str] | None = None) -> None:
         console.print(f"wrote {write_report(args.root, args.out)}")
         return
     settings = dict(PROFILES[args.profile])
-    for key in ("env_id", "n_drones", "critics", "seeds", "timesteps"):
-        if getattr(args, key) is not None:
-            settings[key] = getattr(args, key)
+    overrides = [key for key in ("env_id", "n_drones", "critics", "seeds", "timesteps") if getattr(args, key) is not None]
+    for key in overrides:
+        settings[key] = getattr(args, key)
     specs = grid(**settings)
-    console.print(f"{len(specs)} runs of {settings['timesteps']:,} steps ({args.profile} profile) in {args.root}, {args.backend} backend")
+    origin = f"{args.profile} profile" + (f", overriding {', '.join(overrides)}" if overrides else "")
+    console.print(f"{len(specs)} runs of {settings['timesteps']:,} steps ({origin}) in {args.root}, {args.backend} backend")
     results = run_grid(specs, args.root, backend=args.backend, workers=args.workers, ray_address=args.ray_address)
     table = Table(title="grid")
     for column in ("run", "status"):
