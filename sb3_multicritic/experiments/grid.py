@@ -2,11 +2,14 @@
 
 A run folder holds ``config.json``, ``logs/attempt_<k>/progress.csv`` (one per start, so a resumed run keeps its
 earlier log), ``checkpoint.zip`` while it trains, and at the end ``model.zip`` and ``metrics.json`` (written last:
-a run with ``metrics.json`` is complete and is skipped). A failed run leaves ``error.txt`` and the grid goes on.
+a run with ``metrics.json`` is complete and is skipped; it also records the wall time of the run's last attempt and
+the machine). A failed run leaves ``error.txt`` and the grid goes on.
 """
 
 import json
 import os
+import platform
+import time
 import traceback
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -108,6 +111,7 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     from sb3_multicritic.evaluation import evaluate
 
     th.set_num_threads(1)
+    started = time.perf_counter()
     _write_json(folder / "config.json", asdict(spec))
     hyperparams = dict(spec.hyperparams)
     n_envs = int(hyperparams.pop("n_envs", 4))
@@ -125,7 +129,20 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     metrics = evaluate(model, eval_env, spec.eval_episodes, seed=1_000_000 + 1000 * spec.seed)
     eval_env.close()
     rollout = model.n_steps * model.n_envs
-    return dict(**asdict(spec), num_timesteps=int(model.num_timesteps), iterations=int(model.num_timesteps // rollout), **metrics)
+    return dict(**asdict(spec), num_timesteps=int(model.num_timesteps), iterations=int(model.num_timesteps // rollout),
+                wall_seconds=time.perf_counter() - started, machine=machine(), **metrics)
+
+
+def machine() -> dict[str, Any]:
+    """Where a run ran: platform, CPU count and the versions that matter for its numbers."""
+    import gymnasium
+    import pybullet
+    import stable_baselines3
+    import torch
+
+    return dict(platform=platform.platform(), processor=platform.processor() or platform.machine(), cpus=os.cpu_count(),
+                python=platform.python_version(), torch=torch.__version__, stable_baselines3=stable_baselines3.__version__,
+                gymnasium=gymnasium.__version__, pybullet_api=pybullet.getAPIVersion())
 
 
 def run_grid(specs: list[RunSpec], root: str | Path, backend: str = "local", workers: int | None = None,

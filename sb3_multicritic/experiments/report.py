@@ -42,9 +42,29 @@ def summarize(runs: list[dict[str, Any]]) -> dict[tuple[str, int, str], dict[str
             iterations=float(np.mean([run["iterations"] for run in cell])),
             success_rate=float(np.mean([run["success_rate"] for run in cell])),
             collision_rate=float(np.mean([run["collision_rate"] for run in cell])),
+            at_target_rate=float(np.mean([run.get("at_target_rate", np.nan) for run in cell])),
         )
         summary[key] = stats
     return summary
+
+
+def setup_lines(runs: list[dict[str, Any]]) -> list[str]:
+    """What the runs were: budget, seeds, evaluation episodes, hyperparameters, wall time and machine."""
+    budgets = sorted({run["timesteps"] for run in runs})
+    seeds = sorted({run["seed"] for run in runs})
+    lines = ["## Setup", "", f"- {len(runs)} runs; budget per run: {', '.join(f'{b:,}' for b in budgets)} env steps; "
+             f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}); deterministic evaluation over "
+             f"{', '.join(str(e) for e in sorted({run['eval_episodes'] for run in runs}))} episodes per run."]
+    hyperparams = {json.dumps(run["hyperparams"], sort_keys=True) for run in runs}
+    lines += [f"- Hyperparameters (the same for every critic): `{h}`." for h in sorted(hyperparams)]
+    walls = [run["wall_seconds"] for run in runs if "wall_seconds" in run]
+    if walls:
+        lines.append(f"- Wall time: {sum(walls) / 3600:.2f} h of runs in all (median {np.median(walls):.0f} s per run, one core each).")
+    for described in sorted({json.dumps(run["machine"], sort_keys=True) for run in runs if "machine" in run}):
+        m = json.loads(described)
+        lines.append(f"- Machine: {m['platform']}, {m['cpus']} CPUs, Python {m['python']}, torch {m['torch']}, "
+                     f"Stable-Baselines3 {m['stable_baselines3']}, Gymnasium {m['gymnasium']}.")
+    return [*lines, ""]
 
 
 def welch_p_value(a: list[float], b: list[float]) -> float:
@@ -68,9 +88,10 @@ def markdown_tables(summary: dict[tuple[str, int, str], dict[str, Any]]) -> str:
             out.append(f"| {key[0]} | {key[1]} | {key[2]} | {s['seeds']} | {m['mean']:.4g} | {m['std']:.4g} | {m['min']:.4g} | "
                        f"{m['max']:.4g} | {s['iterations']:.0f} |")
         out.append("")
-    out += ["### Success and collisions (deterministic evaluation)", "", "| env | n | critic | success rate | collision rate |",
-            "| --- | ---: | --- | ---: | ---: |"]
-    out += [f"| {k[0]} | {k[1]} | {k[2]} | {summary[k]['success_rate']:.2f} | {summary[k]['collision_rate']:.2f} |" for k in keys]
+    out += ["### Success and collisions (deterministic evaluation, mean over seeds)", "",
+            "| env | n | critic | success rate | collision rate | drones at target |", "| --- | ---: | --- | ---: | ---: | ---: |"]
+    out += [f"| {k[0]} | {k[1]} | {k[2]} | {summary[k]['success_rate']:.2f} | {summary[k]['collision_rate']:.2f} | "
+            f"{summary[k]['at_target_rate']:.2f} |" for k in keys]
     out += ["", "### Multi vs single (Welch t-test on the aggregated reward)", "",
             "| env | n | multi mean | single mean | ratio | p-value |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
     for env_id, n in sorted({(k[0], k[1]) for k in keys}):
@@ -114,7 +135,7 @@ def write_report(root: str | Path, out: str | Path) -> Path:
             if finite:
                 early, late = np.mean([r[0] for r in finite], axis=0), np.mean([r[-1] for r in finite], axis=0)
                 figures.append(plot_radar(early, late, out / "figures" / f"{stem}_{critic}_radar.png", title=f"n = {n}, {critic}"))
-    lines = ["# Results", "", markdown_tables(summary), "## Figures", ""]
+    lines = ["# Results", "", *setup_lines(runs), "## Tables", "", markdown_tables(summary), "## Figures", ""]
     lines += [f"![{path.stem}](figures/{path.name})" for path in figures]
     out.mkdir(parents=True, exist_ok=True)
     report = out / "report.md"
