@@ -105,13 +105,11 @@ class MultiQuadNavEnv(QuadFleetEnv):
 
     def _proximity(self) -> np.ndarray:
         """Per drone, the sum over the other alive drones of their depth in its proximity zone, each in [0, 1]."""
-        depth = np.zeros(self.n_drones)
-        if self.proximity_penalty == 0 or self.n_drones == 1:
-            return depth
+        n = self.n_drones
+        if self.proximity_penalty == 0 or n == 1:
+            return np.zeros(n)
         rows, cols = self._pair_rows, self._pair_cols
         distance = np.sqrt(((self.positions[rows] - self.positions[cols]) ** 2).sum(axis=1))
         pair_depth = np.clip(1.0 - (distance - 2.0 * self.safety_radius) / self.proximity_margin, 0.0, 1.0)
         pair_depth *= self.alive[rows] & self.alive[cols]
-        np.add.at(depth, rows, pair_depth)
-        np.add.at(depth, cols, pair_depth)
-        return depth
+        return np.bincount(rows, pair_depth, n) + np.bincount(cols, pair_depth, n)
