@@ -1,7 +1,9 @@
-"""``python -m sb3_multicritic``: train MultiCriticPPO on a 4-drone navigation fleet (short budget), save the
-zip, replay one episode to a GIF and a trajectory plot, print a summary."""
+"""``python -m sb3_multicritic``: train MultiCriticPPO on a 4-drone navigation fleet with the shipped
+``zoo_configs/mcppo.yml`` entry (short budget), save the zip, plot the learning curve, replay one episode to a
+GIF and a trajectory plot, print a summary. Run again after an interruption, it resumes from its checkpoint."""
 
 import argparse
+import shutil
 from pathlib import Path
 
 import gymnasium as gym
@@ -9,9 +11,15 @@ import torch as th
 from rich.console import Console
 from rich.table import Table
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
 
 import quad_envs  # noqa: F401  (registers the env ids)
 from sb3_multicritic import MultiCriticPPO, similarity
+from sb3_multicritic.common.callbacks import FleetMetricsCallback
+from sb3_multicritic.common.checkpoints import save_atomically, train_with_checkpoints
+from sb3_multicritic.experiments.grid import zoo_hyperparams
+from sb3_multicritic.experiments.report import progress_rows
+from sb3_multicritic.plots import plot_learning_curves_from_logs
 from sb3_multicritic.replay import replay
 
 ENV_ID = "quad_envs/MultiQuadNav-v0"
@@ -22,21 +30,38 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--critic", choices=["single", "hybrid", "multi"], default="multi")
     parser.add_argument("--n-drones", type=int, default=4)
     parser.add_argument("--timesteps", type=int, default=60_000)
-    parser.add_argument("--n-envs", type=int, default=4)
+    parser.add_argument("--n-envs", type=int, default=None, help="default: the config's n_envs")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path, default=Path("runs/mcppo_nav4"))
     args = parser.parse_args(argv)
     th.set_num_threads(1)
     console = Console()
 
+    hyperparams = zoo_hyperparams(ENV_ID)
+    config_envs = int(hyperparams.pop("n_envs", 4))
+    n_envs = args.n_envs or config_envs
     env_kwargs = dict(n_drones=args.n_drones)
-    env = make_vec_env(ENV_ID, n_envs=args.n_envs, seed=args.seed, env_kwargs=env_kwargs)
-    model = MultiCriticPPO("MlpPolicy", env, critic=args.critic, n_steps=512, batch_size=256, gamma=0.98, seed=args.seed)
+    env = make_vec_env(ENV_ID, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs)
     console.print(f"Training MultiCriticPPO(critic={args.critic!r}) on {ENV_ID} with {args.n_drones} drones, "
-                  f"{args.timesteps:,} steps")
-    model.learn(args.timesteps, progress_bar=True)
-    args.output.mkdir(parents=True, exist_ok=True)
-    model.save(args.output / "model.zip")
+                  f"{args.timesteps:,} steps, zoo_configs/mcppo.yml: {hyperparams}")
+    output = args.output
+    output.mkdir(parents=True, exist_ok=True)
+    resuming = (output / "checkpoint.zip").exists()
+    if resuming:
+        console.print(f"Resuming from {output / 'checkpoint.zip'}")
+    else:
+        shutil.rmtree(output / "logs", ignore_errors=True)  # the logs of an earlier, complete run
+    attempt = len(list((output / "logs").glob("attempt_*"))) if resuming else 0
+    model = train_with_checkpoints(
+        MultiCriticPPO, env, args.timesteps, output, save_freq=max(args.timesteps // 5, 1), callback=FleetMetricsCallback(),
+        model_kwargs=dict(policy="MlpPolicy", critic=args.critic, seed=args.seed, **hyperparams),
+        logger=configure(str(output / "logs" / f"attempt_{attempt}"), ["csv"]), progress_bar=True,
+    )
+    save_atomically(model, output / "model.zip")
+    for leftover in ("checkpoint.zip", "checkpoint_vecnormalize.pkl"):
+        (output / leftover).unlink(missing_ok=True)
+    curve = plot_learning_curves_from_logs({args.critic: [progress_rows(output)]}, "rollout/aggregated_reward",
+                                           output / "learning_curve.png", title=f"{ENV_ID}, {args.n_drones} drones")
     replay_env = gym.make(ENV_ID, render_mode="rgb_array", render_size=(320, 240), **env_kwargs)
     episode = replay(model, replay_env, gif=args.output / "replay.gif", png=args.output / "trajectories.png", seed=args.seed + 1000)
     at_target, collided = episode["info"]["at_target"], bool(episode["info"]["collided"].any())
@@ -49,7 +74,8 @@ def main(argv: list[str] | None = None) -> None:
     console.print(table)
     console.print(f"aggregated reward {episode['returns'].sum():.1f}, similarity {similarity(episode['returns']):.3f}, "
                   f"collision: {'yes' if collided else 'no'}")
-    console.print(f"wrote {args.output / 'model.zip'}, {args.output / 'replay.gif'}, {args.output / 'trajectories.png'}")
+    written = [output / "model.zip", output / "replay.gif", output / "trajectories.png", *([curve] if curve else [])]
+    console.print(f"wrote {', '.join(str(path) for path in written)}")
 
 
 if __name__ == "__main__":

@@ -15,5 +15,8 @@ def test_main_trains_saves_and_replays(tmp_path):
     frames = imageio.mimread(tmp_path / "replay.gif")
     assert len(frames) >= 2 and frames[0].shape[:2] == (240, 320)
     assert np.asarray(frames[0])[..., :3].std() > 5  # not blank
-    plot = matplotlib.image.imread(tmp_path / "trajectories.png")
-    assert plot.shape[0] > 100 and plot[..., :3].std() > 0.01
+    for name in ("trajectories.png", "learning_curve.png"):
+        plot = matplotlib.image.imread(tmp_path / name)
+        assert plot.shape[0] > 100 and plot[..., :3].std() > 0.01
+    assert model.n_steps == 512 and model.gamma == 0.98  # the shipped zoo_configs/mcppo.yml entry
+    assert not (tmp_path / "checkpoint.zip").exists()
