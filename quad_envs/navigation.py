@@ -4,7 +4,12 @@ from typing import Any
 
 import numpy as np
 
-from quad_envs.fleet_env import QuadFleetEnv
+from gymnasium import spaces
+
+from quad_envs.fleet_env import OBS_PER_DRONE, QuadFleetEnv
+
+NEIGHBOR_RANGE = 1.0  # m: the scale of a neighbour's relative position (clipped: further reads as 1 m)
+NEIGHBOR_SPEED = 2.0  # m/s: the scale of a neighbour's relative velocity
 
 
 def draw_separated(rng: np.random.Generator, n: int, low: np.ndarray, high: np.ndarray, separation: float) -> np.ndarray:
@@ -44,7 +49,9 @@ class MultiQuadNavEnv(QuadFleetEnv):
     ## Observation Space
     ``Box(-1, 1, (15 n_drones,), float32)``: per drone its position, velocity, roll/pitch/yaw, angular rate and
     the vector to its target, each normalized by the arena size or a fixed scale and clipped. Removed or
-    not-yet-joined drones have zero slots.
+    not-yet-joined drones have zero slots. With ``observe_neighbors=k`` each drone's slot also holds the relative
+    positions (per axis, over 1 m) and velocities (over 2 m/s) of its ``k`` nearest other drones, nearest first
+    (``(15 + 6 k) n_drones`` values; an absent neighbour reads as far away and at rest).
 
     ## Rewards
     Per drone (each term also in ``info["reward_<term>"]``): ``progress`` 10 x the decrease of the distance to
@@ -65,23 +72,31 @@ class MultiQuadNavEnv(QuadFleetEnv):
     a divisor of ``physics_hz``), ``episode_seconds`` (8), ``wind`` ("none" | "constant" | "gusts" |
     "turbulence") and ``wind_strength`` (m/s), ``drag_coefficient`` (kg/s, airspeed drag), ``collision_mode``
     ("end" | "remove"), ``collision_model`` ("sphere" | "bullet" | "both"), ``safety_radius`` (m),
-    ``proximity_margin`` (m, 0.2) and ``proximity_penalty`` (1.0; 0 turns the term off), ``join_steps`` (per
-    drone, the step it joins at; 0 = from the start), ``arena_half_width`` (m, default 1 + 0.25 sqrt(n)),
-    ``arena_height`` (m), ``max_speed`` (m/s), ``render_mode``, ``render_size``.
+    ``proximity_margin`` (m, 0.2) and ``proximity_penalty`` (1.0; 0 turns the term off), ``observe_neighbors``
+    (0, at most ``n_drones - 1``), ``join_steps`` (per drone, the step it joins at; 0 = from the start),
+    ``arena_half_width`` (m, default 1 + 0.25 sqrt(n)), ``arena_height`` (m), ``max_speed`` (m/s),
+    ``render_mode``, ``render_size``.
 
     ## Version History
     * v0: initial version
     """
 
-    def __init__(self, *args: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0, **kwargs: Any):
+    def __init__(self, *args: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0, observe_neighbors: int = 0,
+                 **kwargs: Any):
         super().__init__(*args, **kwargs)
+        if not isinstance(observe_neighbors, (int, np.integer)) or not 0 <= observe_neighbors < max(self.n_drones, 1):
+            raise ValueError(f"observe_neighbors must be an integer in [0, n_drones - 1 = {self.n_drones - 1}], got {observe_neighbors!r}")
+        self.observe_neighbors = int(observe_neighbors)
+        per_drone = OBS_PER_DRONE + 6 * self.observe_neighbors
+        self.observation_space = spaces.Box(-1.0, 1.0, (self.n_drones * per_drone,), dtype=np.float32)
         for name, value in (("proximity_margin", proximity_margin), ("proximity_penalty", proximity_penalty)):
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if proximity_penalty > 0 and proximity_margin == 0:
             raise ValueError("proximity_margin must be > 0 when proximity_penalty > 0 (the width of the proximity zone, m)")
         self.proximity_margin, self.proximity_penalty = float(proximity_margin), float(proximity_penalty)
-        self._ezpickle_kwargs.update(proximity_margin=proximity_margin, proximity_penalty=proximity_penalty)
+        self._ezpickle_kwargs.update(proximity_margin=proximity_margin, proximity_penalty=proximity_penalty,
+                                     observe_neighbors=observe_neighbors)
 
     def _draw_starts_and_targets(self) -> tuple[np.ndarray, np.ndarray]:
         margin = 0.3
@@ -113,3 +128,20 @@ class MultiQuadNavEnv(QuadFleetEnv):
         pair_depth = np.clip(1.0 - (distance - 2.0 * self.safety_radius) / self.proximity_margin, 0.0, 1.0)
         pair_depth *= self.alive[rows] & self.alive[cols]
         return np.bincount(rows, pair_depth, n) + np.bincount(cols, pair_depth, n)
+
+    def _observation(self) -> np.ndarray:
+        own = super()._observation()
+        k = self.observe_neighbors
+        if k == 0:
+            return own
+        n, pos, vel = self.n_drones, self.positions, self.velocities
+        distance = np.sqrt(((pos[:, None] - pos[None]) ** 2).sum(axis=-1))
+        distance[np.eye(n, dtype=bool) | ~self.alive[None, :]] = np.inf
+        nearest = np.argsort(distance, axis=1, kind="stable")[:, :k]
+        present = np.isfinite(np.take_along_axis(distance, nearest, axis=1))[..., None]
+        relative_position = np.where(present, pos[nearest] - pos[:, None], NEIGHBOR_RANGE)  # absent: far away
+        relative_velocity = np.where(present, vel[nearest] - vel[:, None], 0.0)
+        neighbors = np.concatenate([relative_position / NEIGHBOR_RANGE, relative_velocity / NEIGHBOR_SPEED], axis=2).reshape(n, 6 * k)
+        neighbors[~self.alive] = 0.0
+        neighbors = np.clip(neighbors, -1.0, 1.0).astype(np.float32)
+        return np.concatenate([own.reshape(n, OBS_PER_DRONE), neighbors], axis=1).reshape(-1)

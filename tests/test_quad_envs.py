@@ -263,6 +263,27 @@ def test_drawn_starts_and_targets_are_clear_of_each_others_proximity_zone():
             assert gaps.min() >= 2 * 0.1 + 0.3 + 0.1
 
 
+def test_neighbor_observations_are_the_nearest_drones_relative_state():
+    env = MultiQuadNavEnv(n_drones=3, observe_neighbors=2, arena_half_width=3.0)
+    check_env(env, skip_render_check=True)
+    starts = [[0.0, 0.0, 1.0], [0.6, 0.0, 1.0], [0.0, -1.2, 1.0]]
+    obs, _ = env.reset(seed=0, options=dict(starts=starts))
+    assert obs.shape == env.observation_space.shape == (3 * (15 + 12),)
+    neighbors = obs.reshape(3, 27)[:, 15:].reshape(3, 2, 6)
+    np.testing.assert_allclose(neighbors[0, :, :3], [[0.6, 0.0, 0.0], [0.0, -1.0, 0.0]], atol=1e-6)  # 1.2 m clips to 1
+    np.testing.assert_allclose(neighbors[1, :, :3], [[-0.6, 0.0, 0.0], [-0.6, -1.0, 0.0]], atol=1e-6)
+    np.testing.assert_allclose(neighbors[..., 3:], 0.0, atol=1e-6)  # all at rest
+    np.testing.assert_array_equal(obs.reshape(3, 27)[:, :15], MultiQuadNavEnv(n_drones=3, arena_half_width=3.0).reset(
+        seed=0, options=dict(starts=starts))[0].reshape(3, 15))
+
+
+def test_a_removed_neighbor_reads_as_far_away():
+    env = MultiQuadNavEnv(n_drones=2, observe_neighbors=1, collision_mode="remove", join_steps=[0, 50])
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_allclose(obs.reshape(2, 21)[0, 15:], [1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+    assert np.all(obs.reshape(2, 21)[1] == 0)
+
+
 def test_drones_join_during_the_episode():
     env = MultiQuadNavEnv(n_drones=2, join_steps=[0, 5])
     obs, info = env.reset(seed=0)
@@ -310,6 +331,7 @@ def test_random_actions_ten_thousand_steps_at_fourteen_drones():
         (dict(n_drones=40, arena_half_width=0.4), "Cannot place 40 drones"),
         (dict(proximity_penalty=-1.0), "proximity_penalty must be a finite number >= 0, got -1.0"),
         (dict(proximity_margin=0.0), "proximity_margin must be > 0 when proximity_penalty > 0"),
+        (dict(observe_neighbors=2), r"observe_neighbors must be an integer in \[0, n_drones - 1 = 1\], got 2"),
     ],
 )
 def test_bad_settings(kwargs, match):
