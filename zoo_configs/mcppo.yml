@@ -4,10 +4,11 @@
 # normalize, policy_kwargs as a Python expression string). Env defaults: 2 toy agents, 4 drones; other
 # sizes with --env-kwargs n_drones:8 (and --eval-env-kwargs n_drones:8 for -optimize, which rl_zoo3 2.9
 # does not fill from the YAML's env_kwargs).
-# Status: starting points, not yet tuned to the targets of the tooling issue (a 4-drone fleet at 90% of
-# drones at target); each comment says what is known.
+# Status: each comment says what the entry reaches, measured; the navigation entry does not reach the bar of
+# the tooling issue yet (90% of 4 drones at target, at most 5% of episodes with a collision).
 
-# The toy k-agent env (2 agents by default). Untuned.
+# The toy k-agent env (2 agents by default). Measured (seed 0, 50k steps, 1.5 min; 50 deterministic episodes):
+# per-agent returns -4.6 / -4.4 against -32 / -34 for random actions.
 sb3_multicritic/MultiAgentGoal-v0:
   n_envs: 4
   n_timesteps: !!float 5e4
@@ -16,9 +17,13 @@ sb3_multicritic/MultiAgentGoal-v0:
   batch_size: 256
   critic: multi
 
-# 4-drone navigation, direction commands. Measured (seed 0, 2M steps, about 50 min on one core; then
-# python -m sb3_multicritic.evaluation MODEL --env quad_envs/MultiQuadNav-v0 --episodes 50): 75.5% of drones at
-# their targets, 26% of episodes with a collision, 74% successful. The bar (90% / 5%) is not reached yet.
+# 4-drone navigation, direction commands. Measured on the 2-core dev machine, 2M steps per seed (about 55 min
+# on one core; python -m sb3_multicritic.experiments run --root R --n-drones 4 --critics multi --seeds 2
+# --timesteps 2000000), then python -m sb3_multicritic.evaluation MODEL --env quad_envs/MultiQuadNav-v0 --episodes 50
+# (deterministic): seed 0: 79.0% of drones at their targets, 22% of episodes with a collision, 78% successful;
+# seed 1: 84.5% / 18% / 82%. The bar of the tooling issue (90% / 5%) is NOT reached: the policy reaches its
+# targets but still collides, mostly in mid-flight. (Before the proximity term, seed 0: 75.5% / 26% / 74%.)
+# With env_kwargs observe_neighbors: 3 learning was slower (8% at target after 600k steps, against 60%).
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e6
