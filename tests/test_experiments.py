@@ -103,3 +103,21 @@ def test_a_failed_run_is_reported_and_the_others_go_on(tmp_path):
 def test_bad_backend(tmp_path):
     with pytest.raises(ValueError, match="Unknown backend 'slurm'"):
         run_grid([], tmp_path, backend="slurm")
+
+
+def _cell(values):
+    values = np.asarray(values, dtype=float)
+    stats = dict(mean=values.mean(), std=values.std(), min=values.min(), max=values.max(), values=values.tolist())
+    return dict(aggregated_reward=stats, similarity=stats, seeds=len(values), iterations=5, success_rate=0.5, collision_rate=0.1,
+                at_target_rate=0.6)
+
+
+def test_multi_vs_single_row_difference_ratio_and_welch_test():
+    from scipy import stats
+
+    summary = {("E", 2, "multi"): _cell([12.0, 14.0, 16.0]), ("E", 2, "single"): _cell([9.0, 10.0, 11.0]),
+               ("E", 4, "multi"): _cell([3.0, 5.0]), ("E", 4, "single"): _cell([-2.0, -4.0])}
+    table = markdown_tables(summary).split("Welch")[1]
+    p_value = stats.ttest_ind([12.0, 14.0, 16.0], [9.0, 10.0, 11.0], equal_var=False).pvalue
+    assert f"| E | 2 | 14 | 10 | 4 | 1.40 | {p_value:.3g} |" in table
+    assert "| E | 4 | 4 | -3 | 7 | n/a |" in table  # no ratio of a negative mean

@@ -93,13 +93,14 @@ def markdown_tables(summary: dict[tuple[str, int, str], dict[str, Any]]) -> str:
     out += [f"| {k[0]} | {k[1]} | {k[2]} | {summary[k]['success_rate']:.2f} | {summary[k]['collision_rate']:.2f} | "
             f"{summary[k]['at_target_rate']:.2f} |" for k in keys]
     out += ["", "### Multi vs single (Welch t-test on the aggregated reward)", "",
-            "| env | n | multi mean | single mean | ratio | p-value |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+            "| env | n | multi mean | single mean | difference | ratio | p-value |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for env_id, n in sorted({(k[0], k[1]) for k in keys}):
         multi, single = summary.get((env_id, n, "multi")), summary.get((env_id, n, "single"))
         if multi and single:
             a, b = multi["aggregated_reward"], single["aggregated_reward"]
-            ratio = a["mean"] / b["mean"] if b["mean"] else float("nan")
-            out.append(f"| {env_id} | {n} | {a['mean']:.4g} | {b['mean']:.4g} | {ratio:.2f} | {welch_p_value(a['values'], b['values']):.3g} |")
+            ratio = f"{a['mean'] / b['mean']:.2f}" if a["mean"] > 0 and b["mean"] > 0 else "n/a"  # a ratio needs two positive means
+            out.append(f"| {env_id} | {n} | {a['mean']:.4g} | {b['mean']:.4g} | {a['mean'] - b['mean']:.4g} | {ratio} | "
+                       f"{welch_p_value(a['values'], b['values']):.3g} |")
     return "\n".join(out) + "\n"
 
 
