@@ -49,7 +49,9 @@ quad_envs/QuadHover-v0:
   learning_rate: !!float 3e-4
   critic: multi
 
-# The multi-objective arm (three conflicting sub-targets, action groups from the env). Untuned.
+# The multi-objective arm (three conflicting sub-targets, action groups from the env). Measured (seed 0, 500k
+# steps with the zoo launcher; 50 deterministic episodes): per-objective returns -12.4 / -36.6 / -50.3 (sum -99),
+# no better than holding the arm still (-30.6 / -31.2 / -31.3, sum -93; random actions -220): NOT tuned yet.
 quad_envs/Arm-v0:
   n_envs: 4
   n_timesteps: !!float 5e5
