@@ -128,7 +128,8 @@ class QuadFleetEnv(gym.Env, EzPickle):
         Per-drone reward terms of one step (each of shape (n,)); they are summed per drone.
 
         :param previous_distance: (n,) distances to the targets before the step (``self._distance``: after)
-        :param events: ``collided`` and ``crashed``, (n,) booleans
+        :param events: ``collided`` and ``crashed``, (n,) booleans; ``pair_distance``, the distances of the pairs
+            ``(self._pair_rows, self._pair_cols)``
         """
         raise NotImplementedError
 
@@ -251,9 +252,10 @@ class QuadFleetEnv(gym.Env, EzPickle):
         self._steps += 1
         self._distance = self._target_distance()
 
-        collided, pairs = self._collisions()
+        pair_distance = self._pair_distances()
+        collided, pairs = self._collisions(pair_distance)
         crashed = self._crashes()
-        events = dict(collided=collided, crashed=crashed)
+        events = dict(collided=collided, crashed=crashed, pair_distance=pair_distance)
         terms = self._reward_terms(previous_distance, events)
         if not was_alive.all():
             terms = {name: np.where(was_alive, value, 0.0) for name, value in terms.items()}
@@ -299,13 +301,17 @@ class QuadFleetEnv(gym.Env, EzPickle):
             force += np.matmul(aero[:, None, :], rot)[:, 0]
         return force.tolist(), torque.tolist()
 
-    def _collisions(self) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    def _pair_distances(self) -> np.ndarray:
+        """Distance between the drones of each pair ``(self._pair_rows[p], self._pair_cols[p])``, m."""
+        pos = self.positions
+        return np.sqrt(((pos[self._pair_rows] - pos[self._pair_cols]) ** 2).sum(axis=1))
+
+    def _collisions(self, pair_distance: np.ndarray) -> tuple[np.ndarray, list[tuple[int, int]]]:
         """Drones that collided this step (sphere model and/or Bullet contacts) and the colliding pairs."""
         pairs: set[tuple[int, int]] = set()
         if self.collision_model in ("sphere", "both") and self.n_drones > 1:
-            pos, rows, cols = self.positions, self._pair_rows, self._pair_cols
-            squared = ((pos[rows] - pos[cols]) ** 2).sum(axis=1)
-            close = np.flatnonzero((squared < (2.0 * self.safety_radius) ** 2) & self.alive[rows] & self.alive[cols])
+            rows, cols = self._pair_rows, self._pair_cols
+            close = np.flatnonzero((pair_distance < 2.0 * self.safety_radius) & self.alive[rows] & self.alive[cols])
             pairs.update(zip(rows[close].tolist(), cols[close].tolist()))
         if self.collision_model in ("bullet", "both"):
             pairs.update(self._fleet.contacts()[0])

@@ -112,20 +112,19 @@ class MultiQuadNavEnv(QuadFleetEnv):
         return {
             "progress": 10.0 * (previous_distance - current),
             "target": (current < self.target_radius).astype(float),
-            "proximity": -self.proximity_penalty * self._proximity(),
+            "proximity": -self.proximity_penalty * self._proximity(events["pair_distance"]),
             "collision": -10.0 * events["collided"],
             "crash": -10.0 * events["crashed"],
             "attitude": -0.1 * self._tilt() ** 2,
         }
 
-    def _proximity(self) -> np.ndarray:
+    def _proximity(self, pair_distance: np.ndarray) -> np.ndarray:
         """Per drone, the sum over the other alive drones of their depth in its proximity zone, each in [0, 1]."""
         n = self.n_drones
         if self.proximity_penalty == 0 or n == 1:
             return np.zeros(n)
         rows, cols = self._pair_rows, self._pair_cols
-        distance = np.sqrt(((self.positions[rows] - self.positions[cols]) ** 2).sum(axis=1))
-        pair_depth = np.clip(1.0 - (distance - 2.0 * self.safety_radius) / self.proximity_margin, 0.0, 1.0)
+        pair_depth = np.clip(1.0 - (pair_distance - 2.0 * self.safety_radius) / self.proximity_margin, 0.0, 1.0)
         pair_depth *= self.alive[rows] & self.alive[cols]
         return np.bincount(rows, pair_depth, n) + np.bincount(cols, pair_depth, n)
 

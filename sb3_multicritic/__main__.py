@@ -11,12 +11,11 @@ import torch as th
 from rich.console import Console
 from rich.table import Table
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.logger import configure
 
 import quad_envs  # noqa: F401  (registers the env ids)
 from sb3_multicritic import MultiCriticPPO, similarity
 from sb3_multicritic.common.callbacks import FleetMetricsCallback
-from sb3_multicritic.common.checkpoints import save_atomically, train_with_checkpoints
+from sb3_multicritic.common.checkpoints import attempt_logger, discard_checkpoint, save_atomically, train_with_checkpoints
 from sb3_multicritic.experiments.grid import zoo_hyperparams
 from sb3_multicritic.experiments.report import progress_rows
 from sb3_multicritic.plots import plot_learning_curves_from_logs
@@ -51,22 +50,20 @@ def main(argv: list[str] | None = None) -> None:
         console.print(f"Resuming from {output / 'checkpoint.zip'}")
     else:
         shutil.rmtree(output / "logs", ignore_errors=True)  # the logs of an earlier, complete run
-    attempt = len(list((output / "logs").glob("attempt_*"))) if resuming else 0
     model = train_with_checkpoints(
         MultiCriticPPO, env, args.timesteps, output, save_freq=max(args.timesteps // 5, 1), callback=FleetMetricsCallback(),
         model_kwargs=dict(policy="MlpPolicy", critic=args.critic, seed=args.seed, **hyperparams),
-        logger=configure(str(output / "logs" / f"attempt_{attempt}"), ["csv"]), progress_bar=True,
+        logger=attempt_logger(output), progress_bar=True,
     )
     save_atomically(model, output / "model.zip")
-    for leftover in ("checkpoint.zip", "checkpoint_vecnormalize.pkl"):
-        (output / leftover).unlink(missing_ok=True)
+    discard_checkpoint(output)
     curve = plot_learning_curves_from_logs({args.critic: [progress_rows(output)]}, "rollout/aggregated_reward",
                                            output / "learning_curve.png", title=f"{ENV_ID}, {args.n_drones} drones")
     replay_env = gym.make(ENV_ID, render_mode="rgb_array", render_size=(320, 240), **env_kwargs)
-    episode = replay(model, replay_env, gif=args.output / "replay.gif", png=args.output / "trajectories.png", seed=args.seed + 1000)
+    episode = replay(model, replay_env, gif=output / "replay.gif", png=output / "trajectories.png", seed=args.seed + 1000)
     at_target, collided = episode["info"]["at_target"], bool(episode["info"]["collided"].any())
 
-    table = Table(title=f"Replay of {args.output / 'model.zip'} ({episode['steps']} steps)")
+    table = Table(title=f"Replay of {output / 'model.zip'} ({episode['steps']} steps)")
     for column in ("drone", "return", "at target"):
         table.add_column(column, justify="right")
     for i, (value, reached) in enumerate(zip(episode["returns"], at_target)):

@@ -23,7 +23,8 @@ sb3_multicritic/MultiAgentGoal-v0:
 # (deterministic): seed 0: 79.0% of drones at their targets, 22% of episodes with a collision, 78% successful;
 # seed 1: 84.5% / 18% / 82%. The bar of the tooling issue (90% / 5%) is NOT reached: the policy reaches its
 # targets but still collides, mostly in mid-flight. (Before the proximity term, seed 0: 75.5% / 26% / 74%.)
-# With env_kwargs observe_neighbors: 3 learning was slower (8% at target after 600k steps, against 60%).
+# With env_kwargs observe_neighbors: 3 learning was slower (training statistics: 8% at target after 600k steps,
+# against 74-84% without it).
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e6

@@ -121,3 +121,22 @@ def train_with_checkpoints(
         model.set_logger(logger)
     remaining = max(0, total_timesteps - model.num_timesteps)
     return model.learn(remaining, callback=callbacks, reset_num_timesteps=False, **learn_kwargs)
+
+
+def attempt_logger(folder: str | Path, formats: tuple[str, ...] = ("csv",)) -> Logger:
+    """
+    An SB3 logger writing to ``<folder>/logs/attempt_<k>``, ``k`` the number of earlier attempts there, so that
+    a training resumed by :func:`train_with_checkpoints` keeps the logs of its earlier starts.
+    """
+    from stable_baselines3.common.logger import configure
+
+    logs = Path(folder) / "logs"
+    attempt = len(list(logs.glob("attempt_*"))) if logs.exists() else 0
+    return configure(str(logs / f"attempt_{attempt}"), list(formats))
+
+
+def discard_checkpoint(folder: str | Path, name: str = "checkpoint") -> None:
+    """Remove the checkpoint of a finished training (the zip and its VecNormalize statistics), if any."""
+    path = Path(folder) / f"{name}.zip"
+    path.unlink(missing_ok=True)
+    vecnormalize_path(path).unlink(missing_ok=True)

@@ -91,10 +91,11 @@ def run_one(spec: RunSpec, root: str | Path) -> dict[str, Any]:
     except Exception:  # a failed run is reported and the grid goes on
         (folder / "error.txt").write_text(traceback.format_exc())
         return dict(name=spec.name, status="failed", error=traceback.format_exc(limit=3))
+    from sb3_multicritic.common.checkpoints import discard_checkpoint
+
     (folder / "error.txt").unlink(missing_ok=True)
     _write_json(folder / "metrics.json", metrics)
-    for leftover in ("checkpoint.zip", "checkpoint_vecnormalize.pkl"):  # model.zip is the final model
-        (folder / leftover).unlink(missing_ok=True)
+    discard_checkpoint(folder)  # model.zip is the final model
     return dict(name=spec.name, status="resumed" if resumed else "done")
 
 
@@ -102,12 +103,11 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     import gymnasium as gym
     import torch as th
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.logger import configure
 
     import quad_envs  # noqa: F401  (registers the env ids in worker processes)
     from sb3_multicritic import MultiCriticPPO
     from sb3_multicritic.common.callbacks import FleetMetricsCallback
-    from sb3_multicritic.common.checkpoints import save_atomically, train_with_checkpoints
+    from sb3_multicritic.common.checkpoints import attempt_logger, save_atomically, train_with_checkpoints
     from sb3_multicritic.evaluation import evaluate
 
     th.set_num_threads(1)
@@ -117,8 +117,7 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     n_envs = int(hyperparams.pop("n_envs", 4))
     env_kwargs = dict(n_drones=spec.n_drones)
     env = make_vec_env(spec.env_id, n_envs=n_envs, seed=spec.seed, env_kwargs=env_kwargs)
-    attempt = len(list((folder / "logs").glob("attempt_*"))) if (folder / "logs").exists() else 0
-    logger = configure(str(folder / "logs" / f"attempt_{attempt}"), ["csv"])
+    logger = attempt_logger(folder)
     model_kwargs = dict(policy="MlpPolicy", critic=spec.critic, seed=spec.seed, **hyperparams)
     save_freq = max(spec.timesteps // 10, 1)
     model = train_with_checkpoints(MultiCriticPPO, env, spec.timesteps, folder, save_freq, model_kwargs=model_kwargs,
