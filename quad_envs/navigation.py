@@ -57,7 +57,8 @@ class MultiQuadNavEnv(QuadFleetEnv):
     Per drone (each term also in ``info["reward_<term>"]``): ``progress`` 10 x the decrease of the distance to
     its target; ``target`` +1 per step within ``target_radius`` (0.15 m); ``proximity`` -``proximity_penalty``
     x the sum over the other drones of how far each has entered the drone's proximity zone (1 at the collision
-    distance ``2 safety_radius``, 0 at ``2 safety_radius + proximity_margin``); ``collision`` -10; ``crash`` -10;
+    distance ``2 safety_radius``, 0 at ``2 safety_radius + proximity_margin``); ``collision`` -``collision_penalty``
+    (10); ``crash`` -10;
     ``attitude`` -0.1 tilt^2. The scalar reward is the sum over drones; the vector is ``info["reward_vector"]``.
 
     ## Episode End
@@ -72,7 +73,8 @@ class MultiQuadNavEnv(QuadFleetEnv):
     a divisor of ``physics_hz``), ``episode_seconds`` (8), ``wind`` ("none" | "constant" | "gusts" |
     "turbulence") and ``wind_strength`` (m/s), ``drag_coefficient`` (kg/s, airspeed drag), ``collision_mode``
     ("end" | "remove"), ``collision_model`` ("sphere" | "bullet" | "both"), ``safety_radius`` (m),
-    ``proximity_margin`` (m, 0.2) and ``proximity_penalty`` (1.0; 0 turns the term off), ``observe_neighbors``
+    ``proximity_margin`` (m, 0.2) and ``proximity_penalty`` (1.0; 0 turns the term off), ``collision_penalty`` (10,
+    per drone in a collision), ``observe_neighbors``
     (0, at most ``n_drones - 1``), ``join_steps`` (per drone, the step it joins at; 0 = from the start),
     ``arena_half_width`` (m, default 1 + 0.25 sqrt(n)), ``arena_height`` (m), ``max_speed`` (m/s),
     ``render_mode``, ``render_size``.
@@ -81,22 +83,24 @@ class MultiQuadNavEnv(QuadFleetEnv):
     * v0: initial version
     """
 
-    def __init__(self, *args: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0, observe_neighbors: int = 0,
-                 **kwargs: Any):
+    def __init__(self, *args: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0, collision_penalty: float = 10.0,
+                 observe_neighbors: int = 0, **kwargs: Any):
         super().__init__(*args, **kwargs)
         if not isinstance(observe_neighbors, (int, np.integer)) or not 0 <= observe_neighbors < max(self.n_drones, 1):
             raise ValueError(f"observe_neighbors must be an integer in [0, n_drones - 1 = {self.n_drones - 1}], got {observe_neighbors!r}")
         self.observe_neighbors = int(observe_neighbors)
         per_drone = OBS_PER_DRONE + 6 * self.observe_neighbors
         self.observation_space = spaces.Box(-1.0, 1.0, (self.n_drones * per_drone,), dtype=np.float32)
-        for name, value in (("proximity_margin", proximity_margin), ("proximity_penalty", proximity_penalty)):
+        for name, value in (("proximity_margin", proximity_margin), ("proximity_penalty", proximity_penalty),
+                            ("collision_penalty", collision_penalty)):
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if proximity_penalty > 0 and proximity_margin == 0:
             raise ValueError("proximity_margin must be > 0 when proximity_penalty > 0 (the width of the proximity zone, m)")
         self.proximity_margin, self.proximity_penalty = float(proximity_margin), float(proximity_penalty)
+        self.collision_penalty = float(collision_penalty)
         self._ezpickle_kwargs.update(proximity_margin=proximity_margin, proximity_penalty=proximity_penalty,
-                                     observe_neighbors=observe_neighbors)
+                                     collision_penalty=collision_penalty, observe_neighbors=observe_neighbors)
 
     def _draw_starts_and_targets(self) -> tuple[np.ndarray, np.ndarray]:
         margin = 0.3
@@ -113,7 +117,7 @@ class MultiQuadNavEnv(QuadFleetEnv):
             "progress": 10.0 * (previous_distance - current),
             "target": (current < self.target_radius).astype(float),
             "proximity": -self.proximity_penalty * self._proximity(events["pair_distance"]),
-            "collision": -10.0 * events["collided"],
+            "collision": -self.collision_penalty * events["collided"],
             "crash": -10.0 * events["crashed"],
             "attitude": -0.1 * self._tilt() ** 2,
         }

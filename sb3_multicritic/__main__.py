@@ -16,7 +16,7 @@ import quad_envs  # noqa: F401  (registers the env ids)
 from sb3_multicritic import MultiCriticPPO, similarity
 from sb3_multicritic.common.callbacks import FleetMetricsCallback
 from sb3_multicritic.common.checkpoints import attempt_logger, discard_checkpoint, save_atomically, train_with_checkpoints
-from sb3_multicritic.experiments.grid import zoo_hyperparams
+from sb3_multicritic.experiments.grid import zoo_env_kwargs, zoo_hyperparams
 from sb3_multicritic.experiments.report import progress_rows
 from sb3_multicritic.plots import plot_learning_curves_from_logs
 from sb3_multicritic.replay import replay
@@ -39,10 +39,10 @@ def main(argv: list[str] | None = None) -> None:
     hyperparams = zoo_hyperparams(ENV_ID)
     config_envs = int(hyperparams.pop("n_envs", 4))
     n_envs = args.n_envs or config_envs
-    env_kwargs = dict(n_drones=args.n_drones)
+    env_kwargs = {**zoo_env_kwargs(ENV_ID), "n_drones": args.n_drones}
     env = make_vec_env(ENV_ID, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs)
     console.print(f"Training MultiCriticPPO(critic={args.critic!r}) on {ENV_ID} with {args.n_drones} drones, "
-                  f"{args.timesteps:,} steps, zoo_configs/mcppo.yml: {hyperparams}")
+                  f"{args.timesteps:,} steps, zoo_configs/mcppo.yml: {hyperparams}, env {env_kwargs}")
     output = args.output
     output.mkdir(parents=True, exist_ok=True)
     resuming = (output / "checkpoint.zip").exists()

@@ -77,7 +77,7 @@ def test_pickles_and_same_seed_same_trajectory():
     [
         (lambda: QuadHoverEnv(n_drones=2, wind="gusts"), "n_drones", 2),
         (lambda: ArmEnv(period=3.0), "period", 3.0),
-        (lambda: MultiQuadNavEnv(proximity_penalty=0.5), "proximity_penalty", 0.5),
+        (lambda: MultiQuadNavEnv(proximity_penalty=0.5, collision_penalty=30.0), "collision_penalty", 30.0),
     ],
     ids=["hover", "arm", "nav"],
 )
@@ -224,6 +224,17 @@ def test_head_on_collision_ends_the_episode(collision_model):
         assert distance < 2 * env.safety_radius
 
 
+@pytest.mark.parametrize("penalty", [0.0, 25.0])
+def test_collision_penalty_is_given_to_the_drones_that_collide(penalty):
+    env, action = _head_on(n_drones=3, collision_penalty=penalty)
+    for _ in range(60):
+        _, _, terminated, _, info = env.step(action)
+        if terminated:
+            break
+    assert terminated
+    np.testing.assert_array_equal(info["reward_collision"], [-penalty, -penalty, 0.0])
+
+
 def test_collision_removes_the_drones_in_remove_mode():
     env, action = _head_on(n_drones=3, collision_mode="remove")
     for step in range(60):
@@ -330,6 +341,7 @@ def test_random_actions_ten_thousand_steps_at_fourteen_drones():
         (dict(join_steps=[0]), "join_steps must give 2 step numbers"),
         (dict(n_drones=40, arena_half_width=0.4), "Cannot place 40 drones"),
         (dict(proximity_penalty=-1.0), "proximity_penalty must be a finite number >= 0, got -1.0"),
+        (dict(collision_penalty=float("nan")), "collision_penalty must be a finite number >= 0, got nan"),
         (dict(proximity_margin=0.0), "proximity_margin must be > 0 when proximity_penalty > 0"),
         (dict(observe_neighbors=2), r"observe_neighbors must be an integer in \[0, n_drones - 1 = 1\], got 2"),
     ],

@@ -37,6 +37,8 @@ class RunSpec:
     timesteps: int
     hyperparams: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
     eval_episodes: int = 10
+    #: ``gym.make`` arguments besides ``n_drones`` (the ``env_kwargs`` of the zoo_configs entry)
+    env_kwargs: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
 
     @property
     def name(self) -> str:
@@ -45,33 +47,53 @@ class RunSpec:
 
 
 def grid(env_id: str, n_drones: list[int], critics: list[str], seeds: int, timesteps: int,
-         hyperparams: dict[str, Any] | None = None, eval_episodes: int = 10) -> list[RunSpec]:
+         hyperparams: dict[str, Any] | None = None, eval_episodes: int = 10,
+         env_kwargs: dict[str, Any] | None = None) -> list[RunSpec]:
     """
     Every (n, critic, seed) run, seeds first so that an interrupted grid has comparable cells done.
 
     :param hyperparams: MultiCriticPPO arguments (and ``n_envs``); default: the env's entry in ``zoo_configs/mcppo.yml``
+    :param env_kwargs: env arguments besides ``n_drones``; default: that entry's ``env_kwargs``
     """
     hyperparams = zoo_hyperparams(env_id) if hyperparams is None else hyperparams
+    env_kwargs = zoo_env_kwargs(env_id) if env_kwargs is None else env_kwargs
     return [
-        RunSpec(env_id, n, critic, seed, int(timesteps), hyperparams, eval_episodes)
+        RunSpec(env_id, n, critic, seed, int(timesteps), hyperparams, eval_episodes, env_kwargs)
         for seed in range(seeds) for n in n_drones for critic in critics
     ]
 
 
-def zoo_hyperparams(env_id: str) -> dict[str, Any]:
-    """The env's entry of the shipped ``zoo_configs/mcppo.yml`` (empty if none), ``n_envs`` kept."""
+def _zoo_entry(env_id: str) -> dict[str, Any]:
     import yaml
 
     from sb3_multicritic.zoo import default_config
 
     path = default_config("mcppo")
-    entry = (yaml.safe_load(path.read_text()) or {}).get(env_id, {}) if path else {}
-    return {key: value for key, value in entry.items() if key == "n_envs" or key not in _ZOO_ONLY and key != "critic"}
+    return (yaml.safe_load(path.read_text()) or {}).get(env_id, {}) if path else {}
+
+
+def zoo_hyperparams(env_id: str) -> dict[str, Any]:
+    """
+    The MultiCriticPPO arguments of the env's entry in the shipped ``zoo_configs/mcppo.yml`` (empty if none),
+    ``n_envs`` kept; ``policy_kwargs`` written as a Python expression (rl_zoo3's form) is evaluated.
+    """
+    import torch as th
+
+    entry = _zoo_entry(env_id)
+    hyperparams = {key: value for key, value in entry.items() if key == "n_envs" or key not in _ZOO_ONLY and key != "critic"}
+    if isinstance(hyperparams.get("policy_kwargs"), str):
+        hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"], {"__builtins__": {}}, {"dict": dict, "nn": th.nn})
+    return hyperparams
+
+
+def zoo_env_kwargs(env_id: str) -> dict[str, Any]:
+    """The ``env_kwargs`` of the env's entry in the shipped ``zoo_configs/mcppo.yml`` (empty if none)."""
+    return dict(_zoo_entry(env_id).get("env_kwargs") or {})
 
 
 def _write_json(path: Path, data: Any) -> None:
     temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_text(json.dumps(data, indent=2))
+    temporary.write_text(json.dumps(data, indent=2, default=str))
     os.replace(temporary, path)
 
 
@@ -115,7 +137,7 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     _write_json(folder / "config.json", asdict(spec))
     hyperparams = dict(spec.hyperparams)
     n_envs = int(hyperparams.pop("n_envs", 4))
-    env_kwargs = dict(n_drones=spec.n_drones)
+    env_kwargs = {**spec.env_kwargs, "n_drones": spec.n_drones}
     env = make_vec_env(spec.env_id, n_envs=n_envs, seed=spec.seed, env_kwargs=env_kwargs)
     logger = attempt_logger(folder)
     model_kwargs = dict(policy="MlpPolicy", critic=spec.critic, seed=spec.seed, **hyperparams)

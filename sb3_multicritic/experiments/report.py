@@ -57,6 +57,8 @@ def setup_lines(runs: list[dict[str, Any]]) -> list[str]:
              f"{', '.join(str(e) for e in sorted({run['eval_episodes'] for run in runs}))} episodes per run."]
     hyperparams = {json.dumps(run["hyperparams"], sort_keys=True) for run in runs}
     lines += [f"- Hyperparameters (the same for every critic): `{h}`." for h in sorted(hyperparams)]
+    env_kwargs = {json.dumps(run.get("env_kwargs") or {}, sort_keys=True) for run in runs} - {"{}"}
+    lines += [f"- Env arguments besides the number of drones: `{e}`." for e in sorted(env_kwargs)]
     walls = [run["wall_seconds"] for run in runs if "wall_seconds" in run]
     if walls:
         lines.append(f"- Wall time: {sum(walls) / 3600:.2f} h of runs in all (median {np.median(walls):.0f} s per run, one core each).")
