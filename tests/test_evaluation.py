@@ -30,3 +30,34 @@ def test_command_on_a_fleet(tmp_path, capsys):
           "--episodes", "2"])
     output = capsys.readouterr().out
     assert "at_target_rate" in output and "collision_rate" in output
+
+
+class _Still:
+    """A "model" whose action is all zeros (a drone fleet holds its starts)."""
+
+    def __init__(self, size):
+        self.size = size
+
+    def predict(self, obs, deterministic=True):
+        return np.zeros(self.size, dtype=np.float32), None
+
+
+def test_closest_approach_is_the_smallest_gap_between_two_drones():
+    env = MultiQuadNavEnv(n_drones=2, episode_seconds=0.5, arena_half_width=3.0)
+    starts = [[0.0, 0.0, 1.0], [0.0, 0.7, 1.0]]
+    result = evaluate(_Still(6), _FixedStarts(env, starts), episodes=2)
+    assert result["closest_approach"] == pytest.approx(0.7, abs=0.02)  # hovering drones drift by millimetres
+    assert np.isnan(evaluate(_Still(4), MultiAgentGoalEnv(n_agents=2), episodes=1)["closest_approach"])
+
+
+class _FixedStarts:
+    """The env, reset to given starts."""
+
+    def __init__(self, env, starts):
+        self.env, self.starts = env, starts
+
+    def reset(self, seed=None):
+        return self.env.reset(seed=seed, options=dict(starts=self.starts))
+
+    def step(self, action):
+        return self.env.step(action)
