@@ -120,9 +120,15 @@ def test_zoo_entry_env_kwargs_and_policy_kwargs_expression(tmp_path, monkeypatch
     config = tmp_path / "mcppo.yml"
     config.write_text("quad_envs/MultiQuadNav-v0:\n  n_envs: 2\n  n_timesteps: 1000\n  gamma: 0.99\n  critic: multi\n"
                       "  env_kwargs:\n    collision_penalty: 30.0\n"
-                      "  policy_kwargs: \"dict(net_arch=dict(pi=[32, 32], vf=[16]), activation_fn=nn.ReLU)\"\n")
+                      "  policy_kwargs: \"dict(net_arch=dict(pi=[32, 32], vf=[16]), activation_fn=nn.ReLU)\"\n"
+                      "  learning_rate: lin_0.001\n"
+                      "quad_envs/Arm-v0:\n  clip_range: exp_0.2\n")
     monkeypatch.setattr(sb3_multicritic.zoo, "default_config", lambda algo: config)
     hyperparams = zoo_hyperparams("quad_envs/MultiQuadNav-v0")
+    schedule = hyperparams.pop("learning_rate")
+    assert [schedule(progress_remaining) for progress_remaining in (1.0, 0.25, 0.0)] == pytest.approx([1e-3, 2.5e-4, 0.0])
+    with pytest.raises(ValueError, match=r"quad_envs/Arm-v0: clip_range='exp_0.2'; expected a number or 'lin_<number>'"):
+        zoo_hyperparams("quad_envs/Arm-v0")
     assert zoo_env_kwargs("quad_envs/MultiQuadNav-v0") == dict(collision_penalty=30.0)
     assert zoo_env_kwargs("quad_envs/QuadHover-v0") == {} and zoo_hyperparams("quad_envs/QuadHover-v0") == {}
     import torch as th

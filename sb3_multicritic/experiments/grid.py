@@ -75,14 +75,22 @@ def _zoo_entry(env_id: str) -> dict[str, Any]:
 def zoo_hyperparams(env_id: str) -> dict[str, Any]:
     """
     The MultiCriticPPO arguments of the env's entry in the shipped ``zoo_configs/mcppo.yml`` (empty if none),
-    ``n_envs`` kept; ``policy_kwargs`` written as a Python expression (rl_zoo3's form) is evaluated.
+    ``n_envs`` kept. As in rl_zoo3, a ``policy_kwargs`` string is evaluated as a Python expression and
+    ``"lin_<value>"`` for ``learning_rate``, ``clip_range`` or ``clip_range_vf`` decays linearly from value to 0.
     """
     import torch as th
+    from stable_baselines3.common.utils import LinearSchedule
 
     entry = _zoo_entry(env_id)
     hyperparams = {key: value for key, value in entry.items() if key == "n_envs" or key not in _ZOO_ONLY and key != "critic"}
     if isinstance(hyperparams.get("policy_kwargs"), str):
         hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"], {"__builtins__": {}}, {"dict": dict, "nn": th.nn})
+    for key in ("learning_rate", "clip_range", "clip_range_vf"):
+        value = hyperparams.get(key)
+        if isinstance(value, str):
+            if not value.startswith("lin_"):
+                raise ValueError(f"zoo_configs/mcppo.yml: {env_id}: {key}={value!r}; expected a number or 'lin_<number>'")
+            hyperparams[key] = LinearSchedule(float(value[len("lin_"):]), 0.0, 1.0)
     return hyperparams
 
 
