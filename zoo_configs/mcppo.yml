@@ -17,14 +17,18 @@ sb3_multicritic/MultiAgentGoal-v0:
   batch_size: 256
   critic: multi
 
-# 4-drone navigation, direction commands. Measured on the 2-core dev machine, 2M steps per seed (about 55 min
-# on one core; python -m sb3_multicritic.experiments run --root R --n-drones 4 --critics multi --seeds 2
-# --timesteps 2000000), then python -m sb3_multicritic.evaluation MODEL --env quad_envs/MultiQuadNav-v0 --episodes 50
-# (deterministic): seed 0: 79.0% of drones at their targets, 22% of episodes with a collision, 78% successful;
-# seed 1: 84.5% / 18% / 82%. The bar of the tooling issue (90% / 5%) is NOT reached: the policy reaches its
-# targets but still collides, mostly in mid-flight. (Before the proximity term, seed 0: 75.5% / 26% / 74%.)
-# With env_kwargs observe_neighbors: 3 learning was slower (training statistics: 8% at target after 600k steps,
-# against 74-84% without it).
+# 4-drone navigation, direction commands. The bar of the tooling issue (90% of drones at target, at most 5% of
+# episodes with a collision, within 2M steps) is NOT reached. Measured on the 2-core dev machine, 2M steps per seed
+# (45-60 min on one core), then python -m sb3_multicritic.evaluation MODEL --env quad_envs/MultiQuadNav-v0
+# --episodes 100 (deterministic, default env): this entry, seed 0: 78.7% of drones at target / 23% of episodes
+# with a collision; seed 1: 80.5% / 22%. Variants, seed 0, trained alike with these changes:
+#   policy_kwargs "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]))" and gamma 0.99: 83.5% / 17%;
+#   the same, trained with env_kwargs safety_radius 0.15 (collisions at 0.3 m) and evaluated on the default env:
+#   82.5% / 16%; the same net and gamma with proximity_margin 0.3 and proximity_penalty 2.0, or 0.4 / 2.0 with
+#   collision_penalty 50: under 5% of drones at target after 300-500k steps (stopped).
+# Straight flights at full speed would collide in 22% of these episodes; the seed-1 policy avoids about half of
+# those (60 episodes) but passes other drones at 0.16-0.25 m (collision distance 0.2 m). With env_kwargs
+# observe_neighbors 3 learning was slower (8% at target after 600k steps, against 74-84% without it).
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e6
