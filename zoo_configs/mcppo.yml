@@ -55,8 +55,11 @@ quad_envs/QuadHover-v0:
   critic: multi
 
 # The multi-objective arm (three conflicting sub-targets, action groups from the env). Measured (seed 0, 500k
-# steps with the zoo launcher; 50 deterministic episodes): per-objective returns -12.4 / -36.6 / -50.3 (sum -99),
-# no better than holding the arm still (-30.6 / -31.2 / -31.3, sum -93; random actions -220): NOT tuned yet.
+# steps with the zoo launcher, 18 min on one core; then 50 deterministic episodes with the evaluation command):
+# per-objective returns -19.7 / -26.4 / -21.7 (sum -68), better than holding the arm still on every objective
+# (-30.6 / -31.2 / -31.3, sum -93; random actions -220), i.e. it follows its targets only partly. ratio joint:
+# the elbow joints move the wrist and the hand too, so their ratio must see all three advantages; with the
+# default per_dim ratio the same budget gave -12.4 / -36.6 / -50.3 (sum -99).
 quad_envs/Arm-v0:
   n_envs: 4
   n_timesteps: !!float 5e5
@@ -65,3 +68,4 @@ quad_envs/Arm-v0:
   batch_size: 256
   gamma: 0.95
   critic: multi
+  ratio: joint
