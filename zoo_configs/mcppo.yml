@@ -24,7 +24,8 @@ sb3_multicritic/MultiAgentGoal-v0:
 # with a collision; seed 1: 80.5% / 22%. Variants, seed 0, trained alike with these changes:
 #   policy_kwargs "dict(net_arch=dict(pi=[256, 256], vf=[256, 256]))" and gamma 0.99: 83.5% / 17%;
 #   the same, trained with env_kwargs safety_radius 0.15 (collisions at 0.3 m) and evaluated on the default env:
-#   82.5% / 16%; the same net and gamma with proximity_margin 0.3 and proximity_penalty 2.0, or 0.4 / 2.0 with
+#   82.5% / 16%; that plus policy_kwargs log_std_init -1 and learning_rate lin_3e-4: 82.0% / 18%;
+#   the same net and gamma with proximity_margin 0.3 and proximity_penalty 2.0, or 0.4 / 2.0 with
 #   collision_penalty 50: under 5% of drones at target after 300-500k steps (stopped).
 # Straight flights at full speed would collide in 22% of these episodes; the seed-1 policy avoids about half of
 # those (60 episodes) but passes other drones at 0.16-0.25 m (collision distance 0.2 m). With env_kwargs
