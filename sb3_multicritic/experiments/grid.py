@@ -63,13 +63,14 @@ def grid(env_id: str, n_drones: list[int], critics: list[str], seeds: int, times
     ]
 
 
-def _zoo_entry(env_id: str) -> dict[str, Any]:
+def _zoo_entry(env_id: str) -> tuple[Path | None, dict[str, Any]]:
+    """The shipped ``zoo_configs/mcppo.yml`` (None if missing) and the env's entry in it (empty if none)."""
     import yaml
 
     from sb3_multicritic.zoo import default_config
 
     path = default_config("mcppo")
-    return (yaml.safe_load(path.read_text()) or {}).get(env_id, {}) if path else {}
+    return path, (yaml.safe_load(path.read_text()) or {}).get(env_id, {}) if path else {}
 
 
 def zoo_hyperparams(env_id: str) -> dict[str, Any]:
@@ -81,7 +82,7 @@ def zoo_hyperparams(env_id: str) -> dict[str, Any]:
     import torch as th
     from stable_baselines3.common.utils import LinearSchedule
 
-    entry = _zoo_entry(env_id)
+    path, entry = _zoo_entry(env_id)
     hyperparams = {key: value for key, value in entry.items() if key == "n_envs" or key not in _ZOO_ONLY and key != "critic"}
     if isinstance(hyperparams.get("policy_kwargs"), str):
         hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"], {"__builtins__": {}}, {"dict": dict, "nn": th.nn})
@@ -89,14 +90,14 @@ def zoo_hyperparams(env_id: str) -> dict[str, Any]:
         value = hyperparams.get(key)
         if isinstance(value, str):
             if not value.startswith("lin_"):
-                raise ValueError(f"zoo_configs/mcppo.yml: {env_id}: {key}={value!r}; expected a number or 'lin_<number>'")
+                raise ValueError(f"{path}: {env_id}: {key}={value!r}; expected a number or 'lin_<number>'")
             hyperparams[key] = LinearSchedule(float(value[len("lin_"):]), 0.0, 1.0)
     return hyperparams
 
 
 def zoo_env_kwargs(env_id: str) -> dict[str, Any]:
     """The ``env_kwargs`` of the env's entry in the shipped ``zoo_configs/mcppo.yml`` (empty if none)."""
-    return dict(_zoo_entry(env_id).get("env_kwargs") or {})
+    return dict(_zoo_entry(env_id)[1].get("env_kwargs") or {})
 
 
 def _write_json(path: Path, data: Any) -> None:
