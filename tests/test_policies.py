@@ -11,7 +11,7 @@ from torch import nn
 
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
 from sb3_multicritic.common.distributions import log_prob_per_dim, n_action_dims
-from sb3_multicritic.common.policies import CriticList, EnsembleCritic
+from sb3_multicritic.common.policies import AgentwiseMLP, CriticList, EnsembleCritic, MultiCriticPolicy
 
 
 @pytest.mark.parametrize("net_arch", [[16, 8], [16], [], [8, 8, 8]])
@@ -81,6 +81,57 @@ def test_multi_critic_mode_trains_each_critic_on_its_own_reward_only():
     values[:, 0].pow(2).mean().backward()
     assert all(norm > 0 for norm in member_grad_norms(model.policy.value_net, 0))
     assert all(norm == 0 for norm in member_grad_norms(model.policy.value_net, 1))
+
+
+def shared_actor_model(n_agents: int, critic: str = "multi") -> MultiCriticPPO:
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=n_agents))
+    return MultiCriticPPO("MlpPolicy", env, critic=critic, n_steps=32, batch_size=32, n_epochs=1, seed=0,
+                          policy_kwargs=dict(shared_actor=True, net_arch=dict(pi=[16, 16], vf=[8])))
+
+
+def actor_parameter_count(policy) -> int:
+    modules = (policy.mlp_extractor.policy_net, policy.action_net)
+    return sum(parameter.numel() for module in modules for parameter in module.parameters())
+
+
+@pytest.mark.parametrize("critic", ["hybrid", "multi"])
+def test_shared_actor_is_one_network_applied_to_each_agent_slot(critic):
+    """Permuting the agents' observation slots permutes their mean actions; agent 0's action ignores agent 1's slot."""
+    model = shared_actor_model(3, critic)
+    assert isinstance(model.policy.mlp_extractor.policy_net, AgentwiseMLP)
+    obs = th.randn(5, 12, requires_grad=True)  # 3 agents x (position, vector to goal)
+    mean = model.policy.get_distribution(obs).distribution.mean
+    permutation = [2, 0, 1]
+    permuted_obs = obs.reshape(5, 3, 4)[:, permutation].reshape(5, 12)
+    permuted_mean = model.policy.get_distribution(permuted_obs).distribution.mean
+    th.testing.assert_close(permuted_mean.reshape(5, 3, 2), mean.reshape(5, 3, 2)[:, permutation])
+    mean[:, 0:2].sum().backward()
+    assert obs.grad[:, 0:4].abs().sum() > 0 and obs.grad[:, 4:].abs().sum() == 0
+    assert actor_parameter_count(model.policy) == actor_parameter_count(shared_actor_model(6, critic).policy)
+
+
+def test_shared_actor_trains_saves_and_loads(tmp_path):
+    model = shared_actor_model(2)
+    model.learn(64)
+    model.save(tmp_path / "model.zip")
+    loaded = MultiCriticPPO.load(tmp_path / "model.zip")
+    assert loaded.policy.shared_actor
+    obs = np.random.default_rng(0).uniform(-1, 1, (4, 8)).astype(np.float32)
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+@pytest.mark.parametrize(
+    ("observation_space", "action_space", "n_critics", "message"),
+    [
+        (spaces.Box(-1, 1, (7,)), spaces.Box(-1, 1, (4,)), 2, "observation has 7 values, which do not split into 2"),
+        (spaces.Box(-1, 1, (8,)), spaces.Box(-1, 1, (3,)), 2, "action has 3 values, which do not split into 2"),
+        (spaces.Box(-1, 1, (8,)), spaces.MultiDiscrete([3, 3]), 2, "needs a Box action space"),
+        (spaces.Box(-1, 1, (8,)), spaces.Box(-1, 1, (4,)), 1, "at least 2 agents"),
+    ],
+)
+def test_shared_actor_refuses_spaces_without_equal_agent_slots(observation_space, action_space, n_critics, message):
+    with pytest.raises(ValueError, match=message):
+        MultiCriticPolicy(observation_space, action_space, lambda _: 3e-4, critic="multi", n_critics=n_critics, shared_actor=True)
 
 
 SPACES = {

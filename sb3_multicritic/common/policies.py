@@ -1,6 +1,7 @@
 """Actor-critic policies with one value output per reward component."""
 
 from collections.abc import Sequence
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -8,6 +9,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.distributions import Distribution
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import (
     BaseFeaturesExtractor,
     CombinedExtractor,
@@ -112,6 +114,30 @@ class CriticList(nn.Module):
         return th.cat([critic(features) for critic in self.critics], dim=1)
 
 
+class AgentwiseMLP(nn.Module):
+    """
+    One MLP applied to each agent's slot of a joint input: ``(batch, n_agents * slot_dim)`` to
+    ``(batch, n_agents * out_dim)``, agent i's output computed from agent i's slot only, with weights shared by
+    all agents. With ``net_arch`` empty it is a shared linear layer to ``out_dim`` (an action head).
+
+    :param n_agents: number of slots
+    :param slot_dim: size of each agent's slot
+    :param net_arch: hidden layer sizes (each followed by ``activation_fn``)
+    :param activation_fn: activation between layers
+    :param out_dim: size of a final linear layer per agent (0: none, the last hidden layer is the output)
+    """
+
+    def __init__(self, n_agents: int, slot_dim: int, net_arch: Sequence[int], activation_fn: type[nn.Module], out_dim: int = 0):
+        super().__init__()
+        self.n_agents, self.slot_dim = n_agents, slot_dim
+        self.net = nn.Sequential(*create_mlp(slot_dim, out_dim, list(net_arch), activation_fn))
+        self.out_dim = out_dim or (net_arch[-1] if net_arch else slot_dim)
+
+    def forward(self, inputs: th.Tensor) -> th.Tensor:
+        slots = inputs.reshape(*inputs.shape[:-1], self.n_agents, self.slot_dim)
+        return self.net(slots).flatten(start_dim=-2)
+
+
 def _normalize_critic_net_arch(critic_net_arch: Any, n_critics: int) -> list[int] | list[list[int]]:
     """Validate ``critic_net_arch``: one list of ints for all critics, or one list per critic."""
     if critic_net_arch is None:
@@ -124,6 +150,19 @@ def _normalize_critic_net_arch(critic_net_arch: Any, n_critics: int) -> list[int
             raise ValueError(f"critic_net_arch gives {len(arch)} architectures, expected one per critic ({n_critics})")
         return [[int(size) for size in sub] for sub in arch]
     raise ValueError(f"critic_net_arch must be a list of layer sizes or a list of such lists, got {critic_net_arch!r}")
+
+
+def _check_agent_slots(observation_space: spaces.Space, action_space: spaces.Space, n_agents: int, use_sde: bool) -> None:
+    """Refuse ``shared_actor`` where the observation or the action does not split into ``n_agents`` equal slots."""
+    if n_agents < 2:
+        raise ValueError(f"shared_actor needs one slot per agent and at least 2 agents (n_critics), got n_critics={n_agents}")
+    if use_sde or not isinstance(action_space, spaces.Box):
+        raise ValueError(f"shared_actor needs a Box action space and use_sde=False, got {action_space} (use_sde={use_sde})")
+    if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
+        raise ValueError(f"shared_actor needs a flat Box observation space, got {observation_space}")
+    for name, size in (("observation", observation_space.shape[0]), ("action", get_action_dim(action_space))):
+        if size % n_agents:
+            raise ValueError(f"shared_actor: the {name} has {size} values, which do not split into {n_agents} equal agent slots")
 
 
 class MultiCriticPolicy(ActorCriticPolicy):
@@ -141,6 +180,11 @@ class MultiCriticPolicy(ActorCriticPolicy):
     :param n_critics: number of reward components (value outputs of hybrid and multi)
     :param critic_net_arch: hidden sizes of each value network of ``"multi"``: one list for all critics
         or one list per critic. Defaults to ``net_arch["vf"]``.
+    :param shared_actor: the actor as one MLP (``net_arch["pi"]``, then a linear action head) applied to each
+        agent's slot of the observation, giving that agent's slice of the action, its weights shared by the
+        ``n_critics`` agents (an :class:`AgentwiseMLP`). Needs an observation and a Box action that split into
+        ``n_critics`` equal slots, the observation as the agents' slots in order (for the quadcopter fleets:
+        ``observe_neighbors`` >= 1, so that a drone's slot shows the others). The critics are unchanged.
     :param kwargs: all other arguments of :class:`stable_baselines3.common.policies.ActorCriticPolicy`
     """
 
@@ -155,6 +199,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         critic: str = "single",
         n_critics: int = 1,
         critic_net_arch: list[int] | list[list[int]] | None = None,
+        shared_actor: bool = False,
         **kwargs: Any,
     ):
         if critic not in CRITIC_MODES:
@@ -168,6 +213,9 @@ class MultiCriticPolicy(ActorCriticPolicy):
         self.critic_net_arch = _normalize_critic_net_arch(critic_net_arch, self.n_critics)
         if critic == "hybrid" and isinstance(self.critic_net_arch[0], list):
             raise ValueError("critic='hybrid' has one value network: critic_net_arch must be a single list of layer sizes")
+        self.shared_actor = bool(shared_actor)
+        if self.shared_actor:
+            _check_agent_slots(observation_space, action_space, self.n_critics, kwargs.get("use_sde", False))
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, *args, **kwargs)
 
     @property
@@ -177,7 +225,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(critic=self.critic, n_critics=self.n_critics, critic_net_arch=self.critic_net_arch)
+        data.update(critic=self.critic, n_critics=self.n_critics, critic_net_arch=self.critic_net_arch, shared_actor=self.shared_actor)
         return data
 
     def _build_mlp_extractor(self) -> None:
@@ -189,12 +237,35 @@ class MultiCriticPolicy(ActorCriticPolicy):
         elif self.critic == "hybrid":
             pi_arch = net_arch.get("pi", []) if isinstance(net_arch, dict) else net_arch
             net_arch = dict(pi=list(pi_arch), vf=list(self.critic_net_arch))
-        self.mlp_extractor = MlpExtractor(self.features_dim, net_arch=net_arch, activation_fn=self.activation_fn, device=self.device)
+        if not self.shared_actor:
+            self.mlp_extractor = MlpExtractor(self.features_dim, net_arch=net_arch, activation_fn=self.activation_fn, device=self.device)
+            return
+        if isinstance(net_arch, dict):
+            pi_arch, vf_arch = list(net_arch.get("pi", [])), list(net_arch.get("vf", []))
+        else:
+            pi_arch, vf_arch = list(net_arch), list(net_arch)
+        self.mlp_extractor = MlpExtractor(self.features_dim, net_arch=dict(pi=[], vf=vf_arch), activation_fn=self.activation_fn,
+                                          device=self.device)
+        actor = AgentwiseMLP(self.n_critics, self.features_dim // self.n_critics, pi_arch, self.activation_fn).to(self.device)
+        self.mlp_extractor.policy_net = actor
+        self.mlp_extractor.latent_dim_pi = self.n_critics * actor.out_dim
 
     def _build(self, lr_schedule: Schedule) -> None:
         super()._build(lr_schedule)
-        if self.critic == "single":
+        if self.critic == "single" and not self.shared_actor:
             return
+        if self.shared_actor:
+            latent_per_agent = self.mlp_extractor.latent_dim_pi // self.n_critics
+            action_per_agent = get_action_dim(self.action_space) // self.n_critics
+            self.action_net = AgentwiseMLP(self.n_critics, latent_per_agent, [], self.activation_fn, out_dim=action_per_agent)
+            if self.ortho_init:
+                self.action_net.apply(partial(self.init_weights, gain=0.01))
+            self.action_net.to(self.device)
+        if self.critic != "single":
+            self._build_value_net()
+        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+
+    def _build_value_net(self) -> None:
         latent_dim_vf = self.mlp_extractor.latent_dim_vf
         if self.critic == "hybrid":
             self.value_net = nn.Linear(latent_dim_vf, self.n_critics)
@@ -211,7 +282,6 @@ class MultiCriticPolicy(ActorCriticPolicy):
             if self.ortho_init:
                 self.value_net.reset_parameters(hidden_gain=np.sqrt(2), output_gain=1.0)
         self.value_net.to(self.device)
-        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
 
     def evaluate_distribution(self, obs: PyTorchObs) -> tuple[Distribution, th.Tensor]:
         """
@@ -244,4 +314,4 @@ class MultiCriticMultiInputPolicy(MultiCriticPolicy):
         super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
 
 
-__all__ = ["CriticList", "EnsembleCritic", "MultiCriticCnnPolicy", "MultiCriticMultiInputPolicy", "MultiCriticPolicy"]
+__all__ = ["AgentwiseMLP", "CriticList", "EnsembleCritic", "MultiCriticCnnPolicy", "MultiCriticMultiInputPolicy", "MultiCriticPolicy"]
