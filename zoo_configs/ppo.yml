@@ -24,7 +24,10 @@ quad_envs/MultiQuadNav-v0:
   n_epochs: 10
   learning_rate: !!float 3e-4
 
-# Hover with rotor balancing on 4-D motor control. Untuned.
+# Hover with rotor balancing on 4-D motor control, 1 drone. Measured (seed 0, 1M steps with the zoo launcher, 35 min
+# sharing the 2 cores with two other trainings; then 50 deterministic episodes with the evaluation command): return
+# 237.4 of at most 240, every episode the full 8 s and the drone within 0.15 m of its hover point at the end in all
+# 50 (the mcppo entry: 237.9).
 quad_envs/QuadHover-v0:
   n_envs: 8
   n_timesteps: !!float 1e6
