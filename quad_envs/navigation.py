@@ -51,7 +51,8 @@ class MultiQuadNavEnv(QuadFleetEnv):
     the vector to its target, each normalized by the arena size or a fixed scale and clipped. Removed or
     not-yet-joined drones have zero slots. With ``observe_neighbors=k`` each drone's slot also holds the relative
     positions (per axis, over 1 m) and velocities (over 2 m/s) of its ``k`` nearest other drones, nearest first
-    (``(15 + 6 k) n_drones`` values; an absent neighbour reads as far away and at rest).
+    (``(15 + 6 k) n_drones`` values; an absent neighbour, removed or beyond the other ``n_drones - 1``, reads as
+    far away and at rest, so one ``k`` serves every fleet size).
 
     ## Rewards
     Per drone (each term also in ``info["reward_<term>"]``): ``progress`` 10 x the decrease of the distance to
@@ -75,7 +76,7 @@ class MultiQuadNavEnv(QuadFleetEnv):
     ("end" | "remove"), ``collision_model`` ("sphere" | "bullet" | "both"), ``safety_radius`` (m),
     ``proximity_margin`` (m, 0.2) and ``proximity_penalty`` (1.0; 0 turns the term off), ``collision_penalty`` (10,
     per drone in a collision), ``observe_neighbors``
-    (0, at most ``n_drones - 1``), ``join_steps`` (per drone, the step it joins at; 0 = from the start),
+    (0, any k >= 0), ``join_steps`` (per drone, the step it joins at; 0 = from the start),
     ``arena_half_width`` (m, default 1 + 0.25 sqrt(n)), ``arena_height`` (m), ``max_speed`` (m/s),
     ``render_mode``, ``render_size``.
 
@@ -86,8 +87,8 @@ class MultiQuadNavEnv(QuadFleetEnv):
     def __init__(self, *args: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0, collision_penalty: float = 10.0,
                  observe_neighbors: int = 0, **kwargs: Any):
         super().__init__(*args, **kwargs)
-        if not isinstance(observe_neighbors, (int, np.integer)) or not 0 <= observe_neighbors < max(self.n_drones, 1):
-            raise ValueError(f"observe_neighbors must be an integer in [0, n_drones - 1 = {self.n_drones - 1}], got {observe_neighbors!r}")
+        if isinstance(observe_neighbors, (bool, np.bool_)) or not isinstance(observe_neighbors, (int, np.integer)) or observe_neighbors < 0:
+            raise ValueError(f"observe_neighbors must be an integer >= 0, got {observe_neighbors!r}")
         self.observe_neighbors = int(observe_neighbors)
         per_drone = OBS_PER_DRONE + 6 * self.observe_neighbors
         self.observation_space = spaces.Box(-1.0, 1.0, (self.n_drones * per_drone,), dtype=np.float32)
@@ -140,8 +141,11 @@ class MultiQuadNavEnv(QuadFleetEnv):
         n, pos, vel = self.n_drones, self.positions, self.velocities
         distance = np.sqrt(((pos[:, None] - pos[None]) ** 2).sum(axis=-1))
         distance[np.eye(n, dtype=bool) | ~self.alive[None, :]] = np.inf
+        if k > n:  # slots beyond the other n - 1 drones read as absent
+            distance = np.concatenate([distance, np.full((n, k - n), np.inf)], axis=1)
         nearest = np.argsort(distance, axis=1, kind="stable")[:, :k]
         present = np.isfinite(np.take_along_axis(distance, nearest, axis=1))[..., None]
+        nearest = np.minimum(nearest, n - 1)  # padding columns: any index, masked by ``present``
         relative_position = np.where(present, pos[nearest] - pos[:, None], NEIGHBOR_RANGE)  # absent: far away
         relative_velocity = np.where(present, vel[nearest] - vel[:, None], 0.0)
         neighbors = np.concatenate([relative_position / NEIGHBOR_RANGE, relative_velocity / NEIGHBOR_SPEED], axis=2).reshape(n, 6 * k)

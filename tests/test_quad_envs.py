@@ -295,6 +295,17 @@ def test_a_removed_neighbor_reads_as_far_away():
     assert np.all(obs.reshape(2, 21)[1] == 0)
 
 
+def test_neighbor_slots_beyond_the_fleet_read_as_absent():
+    """observe_neighbors=3 with 2 drones: the other drone, then two slots far away and at rest."""
+    env = MultiQuadNavEnv(n_drones=2, observe_neighbors=3, arena_half_width=3.0)
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=0, options=dict(starts=[[0.0, 0.0, 1.0], [0.5, 0.0, 1.0]]))
+    neighbors = obs.reshape(2, 15 + 18)[:, 15:].reshape(2, 3, 6)
+    np.testing.assert_allclose(neighbors[0, 0], [0.5, 0.0, 0.0, 0.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(neighbors[1, 0], [-0.5, 0.0, 0.0, 0.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(neighbors[:, 1:], np.tile([1.0, 1.0, 1.0, 0.0, 0.0, 0.0], (2, 2, 1)))
+
+
 def test_drones_join_during_the_episode():
     env = MultiQuadNavEnv(n_drones=2, join_steps=[0, 5])
     obs, info = env.reset(seed=0)
@@ -343,7 +354,8 @@ def test_random_actions_ten_thousand_steps_at_fourteen_drones():
         (dict(proximity_penalty=-1.0), "proximity_penalty must be a finite number >= 0, got -1.0"),
         (dict(collision_penalty=float("nan")), "collision_penalty must be a finite number >= 0, got nan"),
         (dict(proximity_margin=0.0), "proximity_margin must be > 0 when proximity_penalty > 0"),
-        (dict(observe_neighbors=2), r"observe_neighbors must be an integer in \[0, n_drones - 1 = 1\], got 2"),
+        (dict(observe_neighbors=-1), r"observe_neighbors must be an integer >= 0, got -1"),
+        (dict(observe_neighbors=1.5), r"observe_neighbors must be an integer >= 0, got 1.5"),
     ],
 )
 def test_bad_settings(kwargs, match):
