@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
     from rich.table import Table
 
     import quad_envs  # noqa: F401  (registers quad_envs/...)
-    from sb3_multicritic.replay import load_model, parse_key_values
+    from sb3_multicritic.replay import load_model, parse_key_values, require_matching_spaces
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("model", type=Path)
@@ -84,7 +84,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=500_000)
     args = parser.parse_args(argv)
     model = load_model(args.model)
-    env = gym.make(args.env, **parse_key_values(args.env_kwargs)).unwrapped
+    env_kwargs = parse_key_values(args.env_kwargs)
+    env = gym.make(args.env, **env_kwargs).unwrapped
+    require_matching_spaces(model, env, args.model, args.env, env_kwargs)
     result = evaluate(model, env, args.episodes, seed=args.seed)
     table = Table(title=f"{args.model} on {args.env}, {args.episodes} episodes, deterministic")
     table.add_column("metric")

@@ -92,14 +92,23 @@ def main(argv: list[str] | None = None) -> None:
     args.env_kwargs = parse_key_values(args.env_kwargs)
     model = load_model(args.model)
     env = gym.make(args.env, render_mode="rgb_array" if args.gif else None, **args.env_kwargs)
-    if model.observation_space != env.observation_space or model.action_space != env.action_space:
-        raise SystemExit(
-            f"{args.model} was trained for observations {model.observation_space} and actions {model.action_space}, "
-            f"but {args.env} with {args.env_kwargs} has {env.observation_space} and {env.action_space}"
-        )
+    require_matching_spaces(model, env, args.model, args.env, args.env_kwargs)
     result = replay(model, env, gif=args.gif, png=args.png, seed=args.seed, progress=True)
     Console().print(f"{result['steps']} steps, returns {np.round(result['returns'], 2).tolist()}; wrote "
                     + ", ".join(str(path) for path in (args.gif, args.png) if path))
+
+
+def require_matching_spaces(model: BaseAlgorithm, env: gym.Env, model_path: Path, env_id: str, env_kwargs: dict[str, Any]) -> None:
+    """
+    Exit with a message naming both sides when the model was trained on other observation or action spaces
+    (an env built with other arguments, e.g. another ``n_drones`` or ``observe_neighbors``).
+    """
+    if model.observation_space != env.observation_space or model.action_space != env.action_space:
+        raise SystemExit(
+            f"{model_path} was trained for observations {model.observation_space} and actions {model.action_space}, "
+            f"but {env_id} with {env_kwargs} has {env.observation_space} and {env.action_space}: "
+            "pass the env arguments it was trained with (--env-kwargs, e.g. n_drones:8 observe_neighbors:3)"
+        )
 
 
 def parse_key_values(items: list[str]) -> dict[str, Any]:

@@ -30,6 +30,8 @@ def test_command_on_a_fleet(tmp_path, capsys):
           "--episodes", "2"])
     output = capsys.readouterr().out
     assert "at_target_rate" in output and "collision_rate" in output
+    with pytest.raises(SystemExit, match=r"m.zip was trained for observations .*\(30,\).*\(42,\).*pass the env arguments"):
+        main([str(tmp_path / "m.zip"), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones:2", "observe_neighbors:1"])
 
 
 class _Still:
