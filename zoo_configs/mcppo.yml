@@ -29,7 +29,11 @@ sb3_multicritic/MultiAgentGoal-v0:
 #   collision_penalty 50: under 5% of drones at target after 300-500k steps (stopped).
 # Straight flights at full speed would collide in 22% of these episodes; the seed-1 policy avoids about half of
 # those (60 episodes) but passes other drones at 0.16-0.25 m (collision distance 0.2 m). With env_kwargs
-# observe_neighbors 3 learning was slower (8% at target after 600k steps, against 74-84% without it).
+# observe_neighbors 3 and this entry's joint actor learning was slower (8% at target after 600k steps, against
+# 74-84% without it). With the shared actor instead (policy_kwargs "dict(shared_actor=True, net_arch=dict(pi=[256,
+# 256], vf=[256, 256]))", gamma 0.99, env_kwargs observe_neighbors 3: one MLP on each drone's slot, which holds its 3
+# nearest neighbours) the fleet reaches the same level in half the steps, 1M steps: seed 0 82.5% / 21%, seed 1
+# 77.7% / 25% (seed 0 after 200k steps: 79.5% / 23%), i.e. it learns the targets sooner, not the avoidance.
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e6
