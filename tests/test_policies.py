@@ -94,7 +94,7 @@ def actor_parameter_count(policy) -> int:
     return sum(parameter.numel() for module in modules for parameter in module.parameters())
 
 
-@pytest.mark.parametrize("critic", ["hybrid", "multi"])
+@pytest.mark.parametrize("critic", ["single", "hybrid", "multi"])
 def test_shared_actor_is_one_network_applied_to_each_agent_slot(critic):
     """Permuting the agents' observation slots permutes their mean actions; agent 0's action ignores agent 1's slot."""
     model = shared_actor_model(3, critic)
