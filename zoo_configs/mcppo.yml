@@ -35,7 +35,7 @@ sb3_multicritic/MultiAgentGoal-v0:
 # nearest neighbours) the fleet reaches the same level in half the steps, 1M steps: seed 0 82.5% / 21%, seed 1
 # 77.7% / 25% (seed 0 after 200k steps: 79.5% / 23%), i.e. it learns the targets sooner, not the avoidance; the
 # shared actor also trained with proximity_margin 0.3 and proximity_penalty 3.0 (seed 0, 1M steps): 83.8% / 18%,
-# closest approach 0.41 m (0.37 m for the others).
+# closest approach 0.41 m (0.37 m for the others). Both trained on to 1.6M steps: 83.3% / 20% and 82.3% / 19%.
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e6
