@@ -230,32 +230,26 @@ class MultiCriticPolicy(ActorCriticPolicy):
 
     def _build_mlp_extractor(self) -> None:
         net_arch = self.net_arch
+        pi_arch, vf_arch = (net_arch.get("pi", []), net_arch.get("vf", [])) if isinstance(net_arch, dict) else (net_arch, net_arch)
         if self.critic == "multi":
-            # The value networks live in ``value_net``; the extractor only feeds them the features.
-            pi_arch = net_arch.get("pi", []) if isinstance(net_arch, dict) else net_arch
-            net_arch = dict(pi=list(pi_arch), vf=[])
+            vf_arch = []  # the value networks live in ``value_net``; the extractor only feeds them the features
         elif self.critic == "hybrid":
-            pi_arch = net_arch.get("pi", []) if isinstance(net_arch, dict) else net_arch
-            net_arch = dict(pi=list(pi_arch), vf=list(self.critic_net_arch))
-        if not self.shared_actor:
-            self.mlp_extractor = MlpExtractor(self.features_dim, net_arch=net_arch, activation_fn=self.activation_fn, device=self.device)
-            return
-        if isinstance(net_arch, dict):
-            pi_arch, vf_arch = list(net_arch.get("pi", [])), list(net_arch.get("vf", []))
-        else:
-            pi_arch, vf_arch = list(net_arch), list(net_arch)
-        self.mlp_extractor = MlpExtractor(self.features_dim, net_arch=dict(pi=[], vf=vf_arch), activation_fn=self.activation_fn,
-                                          device=self.device)
-        actor = AgentwiseMLP(self.n_critics, self.features_dim // self.n_critics, pi_arch, self.activation_fn).to(self.device)
-        self.mlp_extractor.policy_net = actor
-        self.mlp_extractor.latent_dim_pi = self.n_critics * actor.out_dim
+            vf_arch = self.critic_net_arch
+        # A shared actor replaces the extractor's policy network below; the extractor then passes the features on.
+        actor_arch = [] if self.shared_actor else pi_arch
+        self.mlp_extractor = MlpExtractor(self.features_dim, net_arch=dict(pi=list(actor_arch), vf=list(vf_arch)),
+                                          activation_fn=self.activation_fn, device=self.device)
+        if self.shared_actor:
+            actor = AgentwiseMLP(self.n_critics, self.features_dim // self.n_critics, pi_arch, self.activation_fn).to(self.device)
+            self.mlp_extractor.policy_net = actor
+            self.mlp_extractor.latent_dim_pi = self.n_critics * actor.out_dim
 
     def _build(self, lr_schedule: Schedule) -> None:
         super()._build(lr_schedule)
         if self.critic == "single" and not self.shared_actor:
             return
         if self.shared_actor:
-            latent_per_agent = self.mlp_extractor.latent_dim_pi // self.n_critics
+            latent_per_agent = self.mlp_extractor.policy_net.out_dim
             action_per_agent = get_action_dim(self.action_space) // self.n_critics
             self.action_net = AgentwiseMLP(self.n_critics, latent_per_agent, [], self.activation_fn, out_dim=action_per_agent)
             if self.ortho_init:
