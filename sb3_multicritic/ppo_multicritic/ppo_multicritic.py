@@ -89,6 +89,9 @@ class MultiCriticPPO(PPO):
     :param n_critics: number of reward components; inferred from the env's ``reward_space`` or from the
         first step's info when None
     :param reward_key: info key of the reward vector (MO-Gymnasium's ``"vector_reward"`` is the fallback)
+    :param bound_coef: weight of the bound loss, the squared distance by which the Gaussian policy's mean leaves
+        the Box action bounds (rl_games' ``bounds_loss_coef``; 0, the default, turns it off). Actions are clipped
+        to the bounds, so a mean far outside them explores nothing on that dimension; the loss keeps it near.
     :param kwargs: every other argument of :class:`stable_baselines3.PPO`, with the same meaning.
         ``normalize_advantage`` normalizes each component's advantage over the minibatch, and ``vf_coef``
         weighs the sum of the per-critic value losses.
@@ -134,6 +137,7 @@ class MultiCriticPPO(PPO):
         action_groups: list[int] | None = None,
         n_critics: int | None = None,
         reward_key: str = "reward_vector",
+        bound_coef: float = 0.0,
         _init_setup_model: bool = True,
     ):
         if critic not in CRITIC_MODES:
@@ -147,6 +151,9 @@ class MultiCriticPPO(PPO):
         self.action_groups = None if action_groups is None else [int(size) for size in action_groups]
         self.n_critics = None if n_critics is None else int(n_critics)
         self.reward_key = reward_key
+        if not np.isfinite(bound_coef) or bound_coef < 0:
+            raise ValueError(f"bound_coef must be a finite number >= 0, got {bound_coef!r}")
+        self.bound_coef = float(bound_coef)
         super().__init__(
             policy,
             env,
@@ -190,6 +197,11 @@ class MultiCriticPPO(PPO):
         if self.n_critics is None:
             raise ValueError("n_critics is unknown: pass n_critics or an env")
         self._setup_action_groups()
+        if self.bound_coef > 0 and (self.use_sde or not isinstance(self.action_space, spaces.Box)):
+            raise ValueError(
+                f"bound_coef={self.bound_coef} needs a diagonal Gaussian policy (a Box action space and use_sde=False), "
+                f"got {self.action_space} with use_sde={self.use_sde}"
+            )
 
         self.policy_kwargs = {**self.policy_kwargs, "critic": self.critic, "n_critics": self.n_critics}
         if self.rollout_buffer_class is None:
@@ -541,6 +553,9 @@ class MultiCriticPPO(PPO):
             entropy_loss = -th.mean(entropy)
 
         loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+        bound_loss = self._bound_loss(distribution) if self.bound_coef > 0 else None
+        if bound_loss is not None:
+            loss = loss + self.bound_coef * bound_loss
         with th.no_grad():
             log_ratio = (log_prob - rollout_data.old_log_prob).sum(dim=1)
             approx_kl_div = th.mean((th.exp(log_ratio) - 1) - log_ratio)
@@ -552,8 +567,17 @@ class MultiCriticPPO(PPO):
             entropy_loss=entropy_loss,
             approx_kl=approx_kl_div,
             clip_fraction=clip_fraction,
+            bound_loss=bound_loss,
         )
         return loss, parts
+
+    def _bound_loss(self, distribution: Distribution) -> th.Tensor:
+        """Mean over the minibatch of the summed squared excess of the Gaussian mean over the action bounds."""
+        mean = distribution.distribution.mean  # type: ignore[union-attr]
+        low = th.as_tensor(self.action_space.low, dtype=mean.dtype, device=mean.device).reshape(1, -1)
+        high = th.as_tensor(self.action_space.high, dtype=mean.dtype, device=mean.device).reshape(1, -1)
+        excess = F.relu(mean - high) + F.relu(low - mean)
+        return (excess**2).sum(dim=1).mean()
 
     def train(self) -> None:
         """Update policy and critics on the rollout buffer (multi-critic clipped surrogate, per-critic value loss)."""
@@ -564,7 +588,7 @@ class MultiCriticPPO(PPO):
         if self.clip_range_vf is not None:
             clip_range_vf = self.clip_range_vf(self._current_progress_remaining)  # type: ignore[operator]
 
-        entropy_losses, pg_losses, value_losses, clip_fractions, critic_losses = [], [], [], [], []
+        entropy_losses, pg_losses, value_losses, clip_fractions, critic_losses, bound_losses = [], [], [], [], [], []
         use_masks = not self.rollout_buffer.all_alive
 
         continue_training = True
@@ -577,6 +601,8 @@ class MultiCriticPPO(PPO):
                 value_losses.append(parts["value_loss"].item())
                 critic_losses.append(parts["critic_losses"].detach().cpu().numpy())
                 entropy_losses.append(parts["entropy_loss"].item())
+                if parts["bound_loss"] is not None:
+                    bound_losses.append(parts["bound_loss"].item())
                 approx_kl_div = parts["approx_kl"].cpu().numpy()
                 approx_kl_divs.append(approx_kl_div)
 
@@ -605,6 +631,8 @@ class MultiCriticPPO(PPO):
         self.logger.record("train/clip_fraction", np.mean(clip_fractions))
         self.logger.record("train/loss", loss.item())
         self.logger.record("train/explained_variance", explained_var)
+        if bound_losses:
+            self.logger.record("train/bound_loss", np.mean(bound_losses))
         if self.n_value_outputs > 1:
             mean_critic_losses = np.mean(np.stack(critic_losses), axis=0)
             for i in range(self.n_value_outputs):
