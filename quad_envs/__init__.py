@@ -6,7 +6,7 @@ from quad_envs.arm import ArmEnv
 from quad_envs.fleet_env import ACTION_MODELS, COLLISION_MODES, QuadFleetEnv
 from quad_envs.hover import QuadHoverEnv
 from quad_envs.model import QuadrotorModel
-from quad_envs.navigation import MultiQuadNavEnv
+from quad_envs.navigation import MultiQuadNavEnv, PotentialFieldPolicy
 from quad_envs.wind import WIND_MODES
 
 ENV_IDS = {
@@ -18,4 +18,4 @@ for _env_id, _entry_point in ENV_IDS.items():
     if _env_id not in gym.registry:
         gym.register(_env_id, entry_point=_entry_point)
 
-__all__ = ["ACTION_MODELS", "ArmEnv", "COLLISION_MODES", "ENV_IDS", "WIND_MODES", "MultiQuadNavEnv", "QuadFleetEnv", "QuadHoverEnv", "QuadrotorModel"]
+__all__ = ["ACTION_MODELS", "ArmEnv", "COLLISION_MODES", "ENV_IDS", "WIND_MODES", "MultiQuadNavEnv", "PotentialFieldPolicy", "QuadFleetEnv", "QuadHoverEnv", "QuadrotorModel"]

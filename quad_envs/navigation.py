@@ -152,3 +152,36 @@ class MultiQuadNavEnv(QuadFleetEnv):
         neighbors[~self.alive] = 0.0
         neighbors = np.clip(neighbors, -1.0, 1.0).astype(np.float32)
         return np.concatenate([own.reshape(n, OBS_PER_DRONE), neighbors], axis=1).reshape(-1)
+
+
+class PotentialFieldPolicy:
+    """
+    A scripted fleet for :class:`MultiQuadNavEnv` with ``action_model="direction"``: each drone flies at full speed
+    toward its target (slowing within ``slow_radius`` of it) and is pushed away from every other drone nearer than
+    ``radius``, by ``gain`` x (1 - distance / radius) along their separation. A reference for the learned
+    policies: ``predict`` has SB3's signature (it reads the env's state, not the observation), so
+    :func:`sb3_multicritic.evaluation.evaluate` plays it like a model.
+
+    :param env: the (unwrapped) navigation env it controls
+    :param gain: strength of the push, in units of the full speed command
+    :param radius: distance (m, between centres) below which two drones push each other apart
+    :param slow_radius: distance (m) to the target below which the drone slows down proportionally
+    """
+
+    def __init__(self, env: MultiQuadNavEnv, gain: float = 3.0, radius: float = 0.8, slow_radius: float = 1.0 / 3.0):
+        if getattr(env, "action_model", None) != "direction":
+            raise ValueError(f"PotentialFieldPolicy needs a MultiQuadNavEnv with action_model='direction', got {env!r}")
+        self.env, self.gain, self.radius, self.slow_radius = env, float(gain), float(radius), float(slow_radius)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        env = self.env
+        pos, alive = env.positions, env.alive
+        to_target = env.targets - pos
+        distance = np.linalg.norm(to_target, axis=1, keepdims=True)
+        command = to_target / np.maximum(distance, 1e-9) * np.minimum(1.0, distance / self.slow_radius)
+        separation = pos[:, None] - pos[None]  # (i, j): from drone j to drone i
+        gap = np.linalg.norm(separation, axis=-1)
+        near = (gap < self.radius) & alive[None, :] & ~np.eye(len(pos), dtype=bool)
+        push = np.where(near, self.gain * (1.0 - gap / self.radius) / np.maximum(gap, 1e-9), 0.0)
+        command = command + (push[..., None] * separation).sum(axis=1)
+        return np.clip(command, -1.0, 1.0).astype(np.float32).reshape(env.action_space.shape), None

@@ -404,3 +404,18 @@ def test_rotation_matrices_match_bullet():
     quaternions /= np.linalg.norm(quaternions, axis=1, keepdims=True)
     expected = np.array([np.reshape(p.getMatrixFromQuaternion(q.tolist()), (3, 3)) for q in quaternions])
     np.testing.assert_allclose(rotation_matrices(quaternions), expected, atol=1e-12)
+
+
+def test_potential_field_fleet_reaches_its_targets_without_collisions():
+    """The scripted reference flies 4 drones to their targets; without its push, straight flights collide."""
+    from quad_envs import PotentialFieldPolicy
+    from sb3_multicritic.evaluation import evaluate
+
+    env = MultiQuadNavEnv(n_drones=4)
+    scripted = evaluate(PotentialFieldPolicy(env), env, 20, seed=500_000)
+    straight = evaluate(PotentialFieldPolicy(env, gain=0.0), env, 20, seed=500_000)
+    assert scripted["collision_rate"] == 0.0 and scripted["at_target_rate"] >= 0.95
+    assert straight["collision_rate"] >= 0.15
+    with pytest.raises(ValueError, match="action_model='direction'"):
+        PotentialFieldPolicy(MultiQuadNavEnv(n_drones=2, action_model="motor"))
+    env.close()

@@ -36,6 +36,17 @@ sb3_multicritic/MultiAgentGoal-v0:
 # 77.7% / 25% (seed 0 after 200k steps: 79.5% / 23%), i.e. it learns the targets sooner, not the avoidance; the
 # shared actor also trained with proximity_margin 0.3 and proximity_penalty 3.0 (seed 0, 1M steps): 83.8% / 18%,
 # closest approach 0.41 m (0.37 m for the others). Both trained on to 1.6M steps: 83.3% / 20% and 82.3% / 19%.
+# The shared actor with bound_coef 0.01 (keeps the Gaussian mean near the action bounds: without it 29% of the
+# deterministic actions' means lay beyond them, where the clipped exploration noise does nothing), 800k steps,
+# seed 0, 50 episodes: 81.0% / 20%; with that and proximity_margin 0.3, proximity_penalty 3.0: 84.5% / 16%; with
+# a wider proximity zone, proximity_margin 0.5 and proximity_penalty 2.5 (training starts then 0.8 m apart, the
+# default env's 0.5 m), 100 episodes: 82.5% / 19% at 800k (its 400k checkpoint: 93.5% / 6% on the first 50
+# episodes, 82% / 18% on all 100: use 100 episodes); the same with learning_rate lin_3e-4 for 1M steps, 100
+# episodes: seed 1 85.8% / 15%, seed 2 78.7% / 22%.
+# The scripted quad_envs.PotentialFieldPolicy (full speed to the target, pushed away from drones nearer than
+# 0.8 m; evaluate(PotentialFieldPolicy(env), env, 100, seed=500000)) reaches 99% / 0% on these episodes: the bar
+# is reachable. The learned policies probed fly the same command whether a drone ahead is 0.8 m or 0.3 m away,
+# i.e. they learn no reactive avoidance yet.
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e6
