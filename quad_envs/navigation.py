@@ -169,7 +169,7 @@ class PotentialFieldPolicy:
     """
 
     def __init__(self, env: MultiQuadNavEnv, gain: float = 3.0, radius: float = 0.8, slow_radius: float = 1.0 / 3.0):
-        if getattr(env, "action_model", None) != "direction":
+        if not isinstance(env, MultiQuadNavEnv) or env.action_model != "direction":
             raise ValueError(f"PotentialFieldPolicy needs a MultiQuadNavEnv with action_model='direction', got {env!r}")
         self.env, self.gain, self.radius, self.slow_radius = env, float(gain), float(radius), float(slow_radius)
 

@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
-from quad_envs import ACTION_MODELS, WIND_MODES, ArmEnv, MultiQuadNavEnv, QuadHoverEnv, QuadrotorModel
+from quad_envs import ACTION_MODELS, WIND_MODES, ArmEnv, MultiQuadNavEnv, PotentialFieldPolicy, QuadHoverEnv, QuadrotorModel
 from quad_envs.rendering import plot_trajectories
 
 G = 9.81
@@ -408,7 +408,6 @@ def test_rotation_matrices_match_bullet():
 
 def test_potential_field_fleet_reaches_its_targets_without_collisions():
     """The scripted reference flies 4 drones to their targets; without its push, straight flights collide."""
-    from quad_envs import PotentialFieldPolicy
     from sb3_multicritic.evaluation import evaluate
 
     env = MultiQuadNavEnv(n_drones=4)

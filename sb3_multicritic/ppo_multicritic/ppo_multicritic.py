@@ -553,8 +553,9 @@ class MultiCriticPPO(PPO):
             entropy_loss = -th.mean(entropy)
 
         loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
-        bound_loss = self._bound_loss(distribution) if self.bound_coef > 0 else None
-        if bound_loss is not None:
+        bound_loss = None
+        if self.bound_coef > 0:
+            bound_loss = self._bound_loss(distribution)
             loss = loss + self.bound_coef * bound_loss
         with th.no_grad():
             log_ratio = (log_prob - rollout_data.old_log_prob).sum(dim=1)
