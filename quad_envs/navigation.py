@@ -58,7 +58,9 @@ class MultiQuadNavEnv(QuadFleetEnv):
     Per drone (each term also in ``info["reward_<term>"]``): ``progress`` 10 x the decrease of the distance to
     its target; ``target`` +1 per step within ``target_radius`` (0.15 m); ``proximity`` -``proximity_penalty``
     x the sum over the other drones of how far each has entered the drone's proximity zone (1 at the collision
-    distance ``2 safety_radius``, 0 at ``2 safety_radius + proximity_margin``); ``collision`` -``collision_penalty``
+    distance ``2 safety_radius``, 0 at ``2 safety_radius + proximity_margin``), measured at the pair's closest
+    approach within the next ``proximity_horizon`` seconds if both kept their velocities (0: the current
+    distance); ``collision`` -``collision_penalty``
     (10); ``crash`` -10;
     ``attitude`` -0.1 tilt^2. The scalar reward is the sum over drones; the vector is ``info["reward_vector"]``.
 
@@ -74,7 +76,8 @@ class MultiQuadNavEnv(QuadFleetEnv):
     a divisor of ``physics_hz``), ``episode_seconds`` (8), ``wind`` ("none" | "constant" | "gusts" |
     "turbulence") and ``wind_strength`` (m/s), ``drag_coefficient`` (kg/s, airspeed drag), ``collision_mode``
     ("end" | "remove"), ``collision_model`` ("sphere" | "bullet" | "both"), ``safety_radius`` (m),
-    ``proximity_margin`` (m, 0.2) and ``proximity_penalty`` (1.0; 0 turns the term off), ``collision_penalty`` (10,
+    ``proximity_margin`` (m, 0.2), ``proximity_penalty`` (1.0; 0 turns the term off) and ``proximity_horizon`` (s,
+    0), ``collision_penalty`` (10,
     per drone in a collision), ``observe_neighbors``
     (0, any k >= 0), ``join_steps`` (per drone, the step it joins at; 0 = from the start),
     ``arena_half_width`` (m, default 1 + 0.25 sqrt(n)), ``arena_height`` (m), ``max_speed`` (m/s),
@@ -84,8 +87,8 @@ class MultiQuadNavEnv(QuadFleetEnv):
     * v0: initial version
     """
 
-    def __init__(self, *args: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0, collision_penalty: float = 10.0,
-                 observe_neighbors: int = 0, **kwargs: Any):
+    def __init__(self, *args: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0, proximity_horizon: float = 0.0,
+                 collision_penalty: float = 10.0, observe_neighbors: int = 0, **kwargs: Any):
         super().__init__(*args, **kwargs)
         if isinstance(observe_neighbors, (bool, np.bool_)) or not isinstance(observe_neighbors, (int, np.integer)) or observe_neighbors < 0:
             raise ValueError(f"observe_neighbors must be an integer >= 0, got {observe_neighbors!r}")
@@ -93,15 +96,16 @@ class MultiQuadNavEnv(QuadFleetEnv):
         per_drone = OBS_PER_DRONE + 6 * self.observe_neighbors
         self.observation_space = spaces.Box(-1.0, 1.0, (self.n_drones * per_drone,), dtype=np.float32)
         for name, value in (("proximity_margin", proximity_margin), ("proximity_penalty", proximity_penalty),
-                            ("collision_penalty", collision_penalty)):
+                            ("proximity_horizon", proximity_horizon), ("collision_penalty", collision_penalty)):
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if proximity_penalty > 0 and proximity_margin == 0:
             raise ValueError("proximity_margin must be > 0 when proximity_penalty > 0 (the width of the proximity zone, m)")
         self.proximity_margin, self.proximity_penalty = float(proximity_margin), float(proximity_penalty)
+        self.proximity_horizon = float(proximity_horizon)
         self.collision_penalty = float(collision_penalty)
         self._ezpickle_kwargs.update(proximity_margin=proximity_margin, proximity_penalty=proximity_penalty,
-                                     collision_penalty=collision_penalty, observe_neighbors=observe_neighbors)
+                                     proximity_horizon=proximity_horizon, collision_penalty=collision_penalty, observe_neighbors=observe_neighbors)
 
     def _draw_starts_and_targets(self) -> tuple[np.ndarray, np.ndarray]:
         margin = 0.3
@@ -129,9 +133,21 @@ class MultiQuadNavEnv(QuadFleetEnv):
         if self.proximity_penalty == 0 or n == 1:
             return np.zeros(n)
         rows, cols = self._pair_rows, self._pair_cols
+        if self.proximity_horizon > 0:
+            pair_distance = self._closest_approach(pair_distance)
         pair_depth = np.clip(1.0 - (pair_distance - 2.0 * self.safety_radius) / self.proximity_margin, 0.0, 1.0)
         pair_depth *= self.alive[rows] & self.alive[cols]
         return np.bincount(rows, pair_depth, n) + np.bincount(cols, pair_depth, n)
+
+    def _closest_approach(self, pair_distance: np.ndarray) -> np.ndarray:
+        """Per pair, the least distance within the next ``proximity_horizon`` s if both drones kept their velocities."""
+        rows, cols = self._pair_rows, self._pair_cols
+        offset = self.positions[cols] - self.positions[rows]
+        closing = self.velocities[cols] - self.velocities[rows]
+        speed_squared = (closing**2).sum(axis=1)
+        when = -(offset * closing).sum(axis=1) / np.where(speed_squared > 0, speed_squared, 1.0)
+        when = np.clip(when, 0.0, self.proximity_horizon)[:, None]
+        return np.minimum(pair_distance, np.sqrt(((offset + closing * when) ** 2).sum(axis=1)))
 
     def _observation(self) -> np.ndarray:
         own = super()._observation()

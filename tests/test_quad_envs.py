@@ -265,6 +265,28 @@ def test_proximity_penalty_is_the_depth_in_the_proximity_zone(penalty):
     assert not info["collided"].any()
 
 
+def test_proximity_horizon_penalizes_the_closest_approach_ahead():
+    # Two drones fly head-on at 1 m/s each along x, drone 2 hovers far off. The depth is taken at the least distance
+    # over the next 0.6 s at the current velocities, here found on a fine time grid.
+    horizon, starts = 0.6, [[-1.0, 0.0, 1.0], [1.0, 0.05, 1.0], [2.0, 2.0, 1.0]]
+    env = MultiQuadNavEnv(n_drones=3, arena_half_width=3.0, proximity_horizon=horizon)
+    now = MultiQuadNavEnv(n_drones=3, arena_half_width=3.0)
+    for e in (env, now):
+        e.reset(seed=0, options=dict(starts=starts, targets=[starts[1], starts[0], starts[2]]))
+    action = np.array([1, 0, 0, -1, 0, 0, 0, 0, 0], dtype=np.float32)
+    for step in range(25):
+        info, info_now = env.step(action)[4], now.step(action)[4]
+        times = np.linspace(0.0, horizon, 6001)[:, None]
+        offset, closing = env.positions[1] - env.positions[0], env.velocities[1] - env.velocities[0]
+        least = np.linalg.norm(offset + closing * times, axis=1).min()
+        depth = np.clip(1.0 - (least - 0.2) / 0.2, 0.0, 1.0)
+        np.testing.assert_allclose(info["reward_proximity"], [-depth, -depth, 0.0], atol=1e-3)
+        np.testing.assert_allclose(info["reward_progress"], info_now["reward_progress"])
+    # After 25 steps (0.83 s) they are about 1 m apart and closing at 2 m/s: deep inside the predicted zone while the
+    # current distance is still far outside it.
+    assert info["reward_proximity"][0] < -0.9 and info_now["reward_proximity"][0] == 0.0
+
+
 def test_drawn_starts_and_targets_are_clear_of_each_others_proximity_zone():
     env = MultiQuadNavEnv(n_drones=6, proximity_margin=0.3)
     for seed in range(20):
@@ -353,6 +375,7 @@ def test_random_actions_ten_thousand_steps_at_fourteen_drones():
         (dict(n_drones=40, arena_half_width=0.4), "Cannot place 40 drones"),
         (dict(proximity_penalty=-1.0), "proximity_penalty must be a finite number >= 0, got -1.0"),
         (dict(collision_penalty=float("nan")), "collision_penalty must be a finite number >= 0, got nan"),
+        (dict(proximity_horizon=-0.5), "proximity_horizon must be a finite number >= 0, got -0.5"),
         (dict(proximity_margin=0.0), "proximity_margin must be > 0 when proximity_penalty > 0"),
         (dict(observe_neighbors=-1), r"observe_neighbors must be an integer >= 0, got -1"),
         (dict(observe_neighbors=1.5), r"observe_neighbors must be an integer >= 0, got 1.5"),
