@@ -10,7 +10,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from torch import nn
 
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
-from sb3_multicritic.common.distributions import log_prob_per_dim, n_action_dims
+from sb3_multicritic.common.distributions import AgentwiseStateDependentNoiseDistribution, log_prob_per_dim, n_action_dims
 from sb3_multicritic.common.policies import AgentwiseMLP, CriticList, EnsembleCritic, MultiCriticPolicy
 
 
@@ -116,6 +116,46 @@ def test_shared_actor_trains_saves_and_loads(tmp_path):
     model.save(tmp_path / "model.zip")
     loaded = MultiCriticPPO.load(tmp_path / "model.zip")
     assert loaded.policy.shared_actor
+    obs = np.random.default_rng(0).uniform(-1, 1, (4, 8)).astype(np.float32)
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+@pytest.mark.parametrize("full_std", [True, False])
+def test_shared_actor_gsde_perturbs_the_shared_action_head(full_std):
+    """Agent i's noise is its own latent times one exploration matrix: permuting the agents permutes the actions."""
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=3))
+    model = MultiCriticPPO("MlpPolicy", env, critic="multi", use_sde=True, n_steps=32, batch_size=32, n_epochs=1, seed=0,
+                           policy_kwargs=dict(shared_actor=True, full_std=full_std, net_arch=dict(pi=[16, 16], vf=[8])))
+    policy = model.policy
+    assert isinstance(policy.action_dist, AgentwiseStateDependentNoiseDistribution)
+    assert tuple(policy.log_std.shape) == (16, 2 if full_std else 1)
+    policy.reset_noise(1)
+    obs = th.randn(5, 12)
+    permutation = [2, 0, 1]
+    permuted_obs = obs.reshape(5, 3, 4)[:, permutation].reshape(5, 12)
+    with th.no_grad():
+        actions = policy.get_distribution(obs).get_actions()
+        permuted_actions = policy.get_distribution(permuted_obs).get_actions()
+        th.testing.assert_close(permuted_actions.reshape(5, 3, 2), actions.reshape(5, 3, 2)[:, permutation])
+        # The Gaussian's variance, by hand: agent i's latent squared times the std squared.
+        distribution = policy.get_distribution(obs)
+        latent = policy.mlp_extractor.forward_actor(obs).reshape(5, 3, 16)
+        std = th.exp(policy.log_std).expand(16, 2)
+        th.testing.assert_close(distribution.distribution.variance, (latent**2 @ std**2).reshape(5, 6) + 1e-6)
+        assert not th.allclose(actions, distribution.distribution.mean)
+    th.testing.assert_close(log_prob_per_dim(distribution, actions).sum(dim=1), distribution.log_prob(actions))
+
+
+def test_shared_actor_gsde_trains_saves_and_loads(tmp_path):
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=2))
+    model = MultiCriticPPO("MlpPolicy", env, critic="multi", use_sde=True, sde_sample_freq=4, n_steps=32, batch_size=32,
+                           n_epochs=2, seed=0, policy_kwargs=dict(shared_actor=True, net_arch=dict(pi=[16], vf=[8])))
+    log_std = model.policy.log_std.detach().clone()
+    model.learn(64)
+    assert np.isfinite(model.logger.name_to_value["train/loss"]) and not th.equal(model.policy.log_std, log_std)
+    model.save(tmp_path / "model.zip")
+    loaded = MultiCriticPPO.load(tmp_path / "model.zip")
+    th.testing.assert_close(loaded.policy.log_std, model.policy.log_std)
     obs = np.random.default_rng(0).uniform(-1, 1, (4, 8)).astype(np.float32)
     np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
 

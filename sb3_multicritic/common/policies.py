@@ -20,6 +20,8 @@ from stable_baselines3.common.torch_layers import (
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_multicritic.common.distributions import AgentwiseStateDependentNoiseDistribution
+
 CRITIC_MODES = ("single", "hybrid", "multi")
 
 
@@ -152,12 +154,12 @@ def _normalize_critic_net_arch(critic_net_arch: Any, n_critics: int) -> list[int
     raise ValueError(f"critic_net_arch must be a list of layer sizes or a list of such lists, got {critic_net_arch!r}")
 
 
-def _check_agent_slots(observation_space: spaces.Space, action_space: spaces.Space, n_agents: int, use_sde: bool) -> None:
+def _check_agent_slots(observation_space: spaces.Space, action_space: spaces.Space, n_agents: int) -> None:
     """Refuse ``shared_actor`` where the observation or the action does not split into ``n_agents`` equal slots."""
     if n_agents < 2:
         raise ValueError(f"shared_actor needs one slot per agent and at least 2 agents (n_critics), got n_critics={n_agents}")
-    if use_sde or not isinstance(action_space, spaces.Box):
-        raise ValueError(f"shared_actor needs a Box action space and use_sde=False, got {action_space} (use_sde={use_sde})")
+    if not isinstance(action_space, spaces.Box):
+        raise ValueError(f"shared_actor needs a Box action space, got {action_space}")
     if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
         raise ValueError(f"shared_actor needs a flat Box observation space, got {observation_space}")
     for name, size in (("observation", observation_space.shape[0]), ("action", get_action_dim(action_space))):
@@ -184,7 +186,8 @@ class MultiCriticPolicy(ActorCriticPolicy):
         agent's slot of the observation, giving that agent's slice of the action, its weights shared by the
         ``n_critics`` agents (an :class:`AgentwiseMLP`). Needs an observation and a Box action that split into
         ``n_critics`` equal slots, the observation as the agents' slots in order (for the quadcopter fleets:
-        ``observe_neighbors`` >= 1, so that a drone's slot shows the others). The critics are unchanged.
+        ``observe_neighbors`` >= 1, so that a drone's slot shows the others). The critics are unchanged. With
+        ``use_sde`` the noise is an :class:`AgentwiseStateDependentNoiseDistribution`.
     :param kwargs: all other arguments of :class:`stable_baselines3.common.policies.ActorCriticPolicy`
     """
 
@@ -215,7 +218,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
             raise ValueError("critic='hybrid' has one value network: critic_net_arch must be a single list of layer sizes")
         self.shared_actor = bool(shared_actor)
         if self.shared_actor:
-            _check_agent_slots(observation_space, action_space, self.n_critics, kwargs.get("use_sde", False))
+            _check_agent_slots(observation_space, action_space, self.n_critics)
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, *args, **kwargs)
 
     @property
@@ -245,6 +248,10 @@ class MultiCriticPolicy(ActorCriticPolicy):
             self.mlp_extractor.latent_dim_pi = self.n_critics * actor.out_dim
 
     def _build(self, lr_schedule: Schedule) -> None:
+        if self.shared_actor and self.use_sde:
+            self.action_dist = AgentwiseStateDependentNoiseDistribution(
+                get_action_dim(self.action_space), self.n_critics, **(self.dist_kwargs or {})
+            )
         super()._build(lr_schedule)
         if self.critic == "single" and not self.shared_actor:
             return
