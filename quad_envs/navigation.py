@@ -38,7 +38,9 @@ class MultiQuadNavEnv(QuadFleetEnv):
     ## Description
     ``n_drones`` Crazyflie-class quadrotors (PyBullet, 240 Hz physics) must each fly to their own target
     without colliding. Starts and targets are drawn per episode, at least ``2 safety_radius + proximity_margin
-    + 0.1`` m apart (so that drones hovering at their targets are clear of each other's proximity zone).
+    + 0.1`` m apart (so that drones hovering at their targets are clear of each other's proximity zone). With
+    probability ``swap_probability`` an episode's targets are the starts mirrored through the centre of the arena
+    instead (every path passes the middle): a training distribution with more encounters.
     One joint action controls the fleet; each drone's reward is its own (the reward vector).
 
     ## Action Space
@@ -76,7 +78,7 @@ class MultiQuadNavEnv(QuadFleetEnv):
     a divisor of ``physics_hz``), ``episode_seconds`` (8), ``wind`` ("none" | "constant" | "gusts" |
     "turbulence") and ``wind_strength`` (m/s), ``drag_coefficient`` (kg/s, airspeed drag), ``collision_mode``
     ("end" | "remove"), ``collision_model`` ("sphere" | "bullet" | "both"), ``safety_radius`` (m),
-    ``proximity_margin`` (m, 0.2), ``proximity_penalty`` (1.0; 0 turns the term off) and ``proximity_horizon`` (s,
+    ``swap_probability`` (0), ``proximity_margin`` (m, 0.2), ``proximity_penalty`` (1.0; 0 turns the term off) and ``proximity_horizon`` (s,
     0), ``collision_penalty`` (10,
     per drone in a collision), ``observe_neighbors``
     (0, any k >= 0), ``join_steps`` (per drone, the step it joins at; 0 = from the start),
@@ -88,7 +90,7 @@ class MultiQuadNavEnv(QuadFleetEnv):
     """
 
     def __init__(self, *args: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0, proximity_horizon: float = 0.0,
-                 collision_penalty: float = 10.0, observe_neighbors: int = 0, **kwargs: Any):
+                 collision_penalty: float = 10.0, observe_neighbors: int = 0, swap_probability: float = 0.0, **kwargs: Any):
         super().__init__(*args, **kwargs)
         if isinstance(observe_neighbors, (bool, np.bool_)) or not isinstance(observe_neighbors, (int, np.integer)) or observe_neighbors < 0:
             raise ValueError(f"observe_neighbors must be an integer >= 0, got {observe_neighbors!r}")
@@ -99,13 +101,17 @@ class MultiQuadNavEnv(QuadFleetEnv):
                             ("proximity_horizon", proximity_horizon), ("collision_penalty", collision_penalty)):
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not 0.0 <= swap_probability <= 1.0:
+            raise ValueError(f"swap_probability must be a probability in [0, 1], got {swap_probability!r}")
+        self.swap_probability = float(swap_probability)
         if proximity_penalty > 0 and proximity_margin == 0:
             raise ValueError("proximity_margin must be > 0 when proximity_penalty > 0 (the width of the proximity zone, m)")
         self.proximity_margin, self.proximity_penalty = float(proximity_margin), float(proximity_penalty)
         self.proximity_horizon = float(proximity_horizon)
         self.collision_penalty = float(collision_penalty)
         self._ezpickle_kwargs.update(proximity_margin=proximity_margin, proximity_penalty=proximity_penalty,
-                                     proximity_horizon=proximity_horizon, collision_penalty=collision_penalty, observe_neighbors=observe_neighbors)
+                                     proximity_horizon=proximity_horizon, collision_penalty=collision_penalty, observe_neighbors=observe_neighbors,
+                                     swap_probability=swap_probability)
 
     def _draw_starts_and_targets(self) -> tuple[np.ndarray, np.ndarray]:
         margin = 0.3
@@ -114,6 +120,8 @@ class MultiQuadNavEnv(QuadFleetEnv):
         separation = 2.0 * self.safety_radius + self.proximity_margin + 0.1
         starts = draw_separated(self.np_random, self.n_drones, low, high, separation)
         targets = draw_separated(self.np_random, self.n_drones, low, high, separation)
+        if self.swap_probability > 0 and self.np_random.random() < self.swap_probability:
+            targets = low + high - starts  # the starts mirrored through the centre of the box
         return starts, targets
 
     def _reward_terms(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, Any]:

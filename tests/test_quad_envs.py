@@ -287,6 +287,23 @@ def test_proximity_horizon_penalizes_the_closest_approach_ahead():
     assert info["reward_proximity"][0] < -0.9 and info_now["reward_proximity"][0] == 0.0
 
 
+def test_swap_probability_mirrors_the_starts_through_the_arena_centre():
+    default, never, always = (MultiQuadNavEnv(n_drones=4, swap_probability=p) for p in (0.0, 0.0, 1.0))
+    for seed in range(5):
+        for env in (default, never, always):
+            env.reset(seed=seed)
+        np.testing.assert_array_equal(never.targets, default.targets)  # p = 0 draws as before
+        np.testing.assert_array_equal(always.starts, default.starts)
+        centre = np.array([0.0, 0.0, 1.0])  # the middle of the box starts are drawn in (z from 0.5 to 1.5)
+        np.testing.assert_allclose(always.targets, 2 * centre - always.starts)
+    half = MultiQuadNavEnv(n_drones=4, swap_probability=0.5)
+    mirrored = 0
+    for seed in range(200):
+        half.reset(seed=seed)
+        mirrored += np.allclose(half.targets, 2 * centre - half.starts)
+    assert 70 < mirrored < 130
+
+
 def test_drawn_starts_and_targets_are_clear_of_each_others_proximity_zone():
     env = MultiQuadNavEnv(n_drones=6, proximity_margin=0.3)
     for seed in range(20):
@@ -376,6 +393,7 @@ def test_random_actions_ten_thousand_steps_at_fourteen_drones():
         (dict(proximity_penalty=-1.0), "proximity_penalty must be a finite number >= 0, got -1.0"),
         (dict(collision_penalty=float("nan")), "collision_penalty must be a finite number >= 0, got nan"),
         (dict(proximity_horizon=-0.5), "proximity_horizon must be a finite number >= 0, got -0.5"),
+        (dict(swap_probability=1.5), r"swap_probability must be a probability in \[0, 1\], got 1.5"),
         (dict(proximity_margin=0.0), "proximity_margin must be > 0 when proximity_penalty > 0"),
         (dict(observe_neighbors=-1), r"observe_neighbors must be an integer >= 0, got -1"),
         (dict(observe_neighbors=1.5), r"observe_neighbors must be an integer >= 0, got 1.5"),
