@@ -46,7 +46,13 @@ sb3_multicritic/MultiAgentGoal-v0:
 # The scripted quad_envs.PotentialFieldPolicy (full speed to the target, pushed away from drones nearer than
 # 0.8 m; evaluate(PotentialFieldPolicy(env), env, 100, seed=500000)) reaches 99% / 0% on these episodes: the bar
 # is reachable. The learned policies probed fly the same command whether a drone ahead is 0.8 m or 0.3 m away,
-# i.e. they learn no reactive avoidance yet.
+# i.e. they learn no reactive avoidance yet. Shared actor, bound_coef 0.01, learning_rate lin_3e-4, seed 0, 100
+# episodes: with proximity_horizon 0.6 and proximity_penalty 2.0 (the penalty at the closest approach ahead),
+# 600k steps: 83.0% / 17%; that with gSDE (use_sde, sde_sample_freq 16, log_std_init -2, no bound_coef), 400k:
+# 84.3% / 20%; with collision_mode remove in training, 400k: 78.5% / 22%; with swap_probability 0.3 (mirrored
+# targets, more encounters), 1M: 83.0% / 17%; swap_probability 0.5 and collision_mode remove, 1M: 82.5% / 19%.
+# Behaviour cloning PotentialFieldPolicy into the same shared actor (36k expert steps) gives 99.8% / 0%: the
+# actor and its observation can express the avoidance, PPO does not find it.
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e6
