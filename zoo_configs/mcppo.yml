@@ -52,7 +52,8 @@ sb3_multicritic/MultiAgentGoal-v0:
 # 84.3% / 20%; with collision_mode remove in training, 400k: 78.5% / 22%; with swap_probability 0.3 (mirrored
 # targets, more encounters), 1M: 83.0% / 17%; swap_probability 0.5 and collision_mode remove, 1M: 82.5% / 19%.
 # Behaviour cloning PotentialFieldPolicy into the same shared actor (36k expert steps) gives 99.8% / 0%: the
-# actor and its observation can express the avoidance, PPO does not find it.
+# actor and its observation can express the avoidance, PPO does not find it. Starting from less noise
+# (log_std_init -1 or -1.5, with the proximity_horizon above) only slows learning: 400k steps, 31% / 16% and 2% / 13%.
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e6
