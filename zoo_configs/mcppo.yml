@@ -54,6 +54,8 @@ sb3_multicritic/MultiAgentGoal-v0:
 # Behaviour cloning PotentialFieldPolicy into the same shared actor (36k expert steps) gives 99.8% / 0%: the
 # actor and its observation can express the avoidance, PPO does not find it. Starting from less noise
 # (log_std_init -1 or -1.5, with the proximity_horizon above) only slows learning: 400k steps, 31% / 16% and 2% / 13%.
+# PPO fine-tuning from that cloned actor (log_std_init -1, the proximity_horizon above, 200k steps) keeps it:
+# learning_rate 1e-4: 99.3% / 1%, 3e-4: 94.8% / 2%. The avoiding fleet is stable under PPO; PPO does not reach it.
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e6
