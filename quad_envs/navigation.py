@@ -78,8 +78,8 @@ class MultiQuadNavEnv(QuadFleetEnv):
     a divisor of ``physics_hz``), ``episode_seconds`` (8), ``wind`` ("none" | "constant" | "gusts" |
     "turbulence") and ``wind_strength`` (m/s), ``drag_coefficient`` (kg/s, airspeed drag), ``collision_mode``
     ("end" | "remove"), ``collision_model`` ("sphere" | "bullet" | "both"), ``safety_radius`` (m),
-    ``swap_probability`` (0), ``proximity_margin`` (m, 0.2), ``proximity_penalty`` (1.0; 0 turns the term off) and ``proximity_horizon`` (s,
-    0), ``collision_penalty`` (10,
+    ``swap_probability`` (0), ``proximity_margin`` (m, 0.2), ``proximity_penalty`` (1.0; 0 turns the term off)
+    and ``proximity_horizon`` (s, 0), ``collision_penalty`` (10,
     per drone in a collision), ``observe_neighbors``
     (0, any k >= 0), ``join_steps`` (per drone, the step it joins at; 0 = from the start),
     ``arena_half_width`` (m, default 1 + 0.25 sqrt(n)), ``arena_height`` (m), ``max_speed`` (m/s),
@@ -89,8 +89,9 @@ class MultiQuadNavEnv(QuadFleetEnv):
     * v0: initial version
     """
 
-    def __init__(self, *args: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0, proximity_horizon: float = 0.0,
-                 collision_penalty: float = 10.0, observe_neighbors: int = 0, swap_probability: float = 0.0, **kwargs: Any):
+    def __init__(self, *args: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0,
+                 proximity_horizon: float = 0.0, collision_penalty: float = 10.0, observe_neighbors: int = 0,
+                 swap_probability: float = 0.0, **kwargs: Any):
         super().__init__(*args, **kwargs)
         if isinstance(observe_neighbors, (bool, np.bool_)) or not isinstance(observe_neighbors, (int, np.integer)) or observe_neighbors < 0:
             raise ValueError(f"observe_neighbors must be an integer >= 0, got {observe_neighbors!r}")
@@ -110,8 +111,8 @@ class MultiQuadNavEnv(QuadFleetEnv):
         self.proximity_horizon = float(proximity_horizon)
         self.collision_penalty = float(collision_penalty)
         self._ezpickle_kwargs.update(proximity_margin=proximity_margin, proximity_penalty=proximity_penalty,
-                                     proximity_horizon=proximity_horizon, collision_penalty=collision_penalty, observe_neighbors=observe_neighbors,
-                                     swap_probability=swap_probability)
+                                     proximity_horizon=proximity_horizon, collision_penalty=collision_penalty,
+                                     observe_neighbors=observe_neighbors, swap_probability=swap_probability)
 
     def _draw_starts_and_targets(self) -> tuple[np.ndarray, np.ndarray]:
         margin = 0.3
@@ -142,12 +143,12 @@ class MultiQuadNavEnv(QuadFleetEnv):
             return np.zeros(n)
         rows, cols = self._pair_rows, self._pair_cols
         if self.proximity_horizon > 0:
-            pair_distance = self._closest_approach(pair_distance)
+            pair_distance = self._closest_approach()
         pair_depth = np.clip(1.0 - (pair_distance - 2.0 * self.safety_radius) / self.proximity_margin, 0.0, 1.0)
         pair_depth *= self.alive[rows] & self.alive[cols]
         return np.bincount(rows, pair_depth, n) + np.bincount(cols, pair_depth, n)
 
-    def _closest_approach(self, pair_distance: np.ndarray) -> np.ndarray:
+    def _closest_approach(self) -> np.ndarray:
         """Per pair, the least distance within the next ``proximity_horizon`` s if both drones kept their velocities."""
         rows, cols = self._pair_rows, self._pair_cols
         offset = self.positions[cols] - self.positions[rows]
@@ -155,7 +156,7 @@ class MultiQuadNavEnv(QuadFleetEnv):
         speed_squared = (closing**2).sum(axis=1)
         when = -(offset * closing).sum(axis=1) / np.where(speed_squared > 0, speed_squared, 1.0)
         when = np.clip(when, 0.0, self.proximity_horizon)[:, None]
-        return np.minimum(pair_distance, np.sqrt(((offset + closing * when) ** 2).sum(axis=1)))
+        return np.sqrt(((offset + closing * when) ** 2).sum(axis=1))  # when = 0: the current distance
 
     def _observation(self) -> np.ndarray:
         own = super()._observation()

@@ -2,8 +2,6 @@
 
 import torch as th
 from gymnasium import spaces
-from torch import nn
-from torch.distributions import Normal
 from stable_baselines3.common.distributions import (
     BernoulliDistribution,
     CategoricalDistribution,
@@ -12,6 +10,8 @@ from stable_baselines3.common.distributions import (
     MultiCategoricalDistribution,
     StateDependentNoiseDistribution,
 )
+from torch import nn
+from torch.distributions import Normal
 
 
 def n_action_dims(action_space: spaces.Space) -> int:
