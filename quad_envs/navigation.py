@@ -110,9 +110,19 @@ class MultiQuadNavEnv(QuadFleetEnv):
         self.proximity_margin, self.proximity_penalty = float(proximity_margin), float(proximity_penalty)
         self.proximity_horizon = float(proximity_horizon)
         self.collision_penalty = float(collision_penalty)
+        self._scripted_policy: "PotentialFieldPolicy | None" = None
         self._ezpickle_kwargs.update(proximity_margin=proximity_margin, proximity_penalty=proximity_penalty,
                                      proximity_horizon=proximity_horizon, collision_penalty=collision_penalty,
                                      observe_neighbors=observe_neighbors, swap_probability=swap_probability)
+
+    def scripted_action(self) -> np.ndarray:
+        """
+        The action :class:`PotentialFieldPolicy` (default settings) takes in the current state: the expert of
+        :class:`~sb3_multicritic.common.callbacks.BehaviorCloningCallback`, reachable through ``VecEnv.env_method``.
+        """
+        if self._scripted_policy is None:
+            self._scripted_policy = PotentialFieldPolicy(self)
+        return self._scripted_policy.predict(None)[0]
 
     def _draw_starts_and_targets(self) -> tuple[np.ndarray, np.ndarray]:
         margin = 0.3

@@ -1,5 +1,6 @@
 """``python -m sb3_multicritic``: train MultiCriticPPO on a 4-drone navigation fleet with the shipped
-``zoo_configs/mcppo.yml`` entry (short budget), save the zip, plot the learning curve, replay one episode to a
+``zoo_configs/mcppo.yml`` entry (its warm start by behavior cloning the scripted fleet, then PPO for a short
+budget), save the zip, plot the learning curve, replay one episode to a
 GIF and a trajectory plot, print a summary. Run again after an interruption, it resumes from its checkpoint."""
 
 import argparse
@@ -10,13 +11,14 @@ import gymnasium as gym
 import torch as th
 from rich.console import Console
 from rich.table import Table
+from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.env_util import make_vec_env
 
 import quad_envs  # noqa: F401  (registers the env ids)
 from sb3_multicritic import MultiCriticPPO, similarity
-from sb3_multicritic.common.callbacks import FleetMetricsCallback
+from sb3_multicritic.common.callbacks import BehaviorCloningCallback, FleetMetricsCallback
 from sb3_multicritic.common.checkpoints import attempt_logger, discard_checkpoint, save_atomically, train_with_checkpoints
-from sb3_multicritic.experiments.grid import zoo_env_kwargs, zoo_hyperparams
+from sb3_multicritic.experiments.grid import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
 from sb3_multicritic.experiments.report import progress_rows
 from sb3_multicritic.plots import plot_learning_curves_from_logs
 from sb3_multicritic.replay import replay
@@ -30,6 +32,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--n-drones", type=int, default=4)
     parser.add_argument("--timesteps", type=int, default=60_000)
     parser.add_argument("--n-envs", type=int, default=None, help="default: the config's n_envs")
+    parser.add_argument("--expert-steps", type=int, default=None, help="expert steps of the warm start (default: the config's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path, default=Path("runs/mcppo_nav4"))
     args = parser.parse_args(argv)
@@ -38,6 +41,11 @@ def main(argv: list[str] | None = None) -> None:
 
     hyperparams = zoo_hyperparams(ENV_ID)
     config_envs = int(hyperparams.pop("n_envs", 4))
+    callbacks = [FleetMetricsCallback(), *pop_callbacks(hyperparams)]  # the entry's warm start by behavior cloning
+    for callback in callbacks:
+        if isinstance(callback, BehaviorCloningCallback):
+            callback.expert_steps = args.expert_steps if args.expert_steps is not None else callback.expert_steps
+            callback.verbose = max(callback.verbose, 1)
     n_envs = args.n_envs or config_envs
     env_kwargs = {**zoo_env_kwargs(ENV_ID), "n_drones": args.n_drones}
     env = make_vec_env(ENV_ID, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs)
@@ -51,7 +59,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         shutil.rmtree(output / "logs", ignore_errors=True)  # the logs of an earlier, complete run
     model = train_with_checkpoints(
-        MultiCriticPPO, env, args.timesteps, output, save_freq=max(args.timesteps // 5, 1), callback=FleetMetricsCallback(),
+        MultiCriticPPO, env, args.timesteps, output, save_freq=max(args.timesteps // 5, 1), callback=CallbackList(callbacks),
         model_kwargs=dict(policy="MlpPolicy", critic=args.critic, seed=args.seed, **hyperparams),
         logger=attempt_logger(output), progress_bar=True,
     )

@@ -1,14 +1,16 @@
-"""FleetMetricsCallback: collision and at-target rates from the episodes' infos."""
+"""FleetMetricsCallback: collision and at-target rates from the episodes' infos; BehaviorCloningCallback: the warm start."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
 
-from quad_envs import MultiQuadNavEnv
+from quad_envs import MultiQuadNavEnv, PotentialFieldPolicy
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
-from sb3_multicritic.common.callbacks import FleetMetricsCallback
+from sb3_multicritic.common.callbacks import BehaviorCloningCallback, FleetMetricsCallback
 
 
 class ScriptedFleet(gym.Wrapper):
@@ -49,3 +51,84 @@ def test_logged_on_the_quadcopter_env(tmp_path):
     model.learn(256, callback=FleetMetricsCallback())
     header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
     assert {"rollout/collision_rate", "rollout/at_target_rate", "rollout/success_rate", "rollout/similarity"} <= set(header)
+
+
+def _nav_model(n_envs: int = 2) -> MultiCriticPPO:
+    env = make_vec_env(MultiQuadNavEnv, n_envs=n_envs, seed=0, env_kwargs=dict(n_drones=2, observe_neighbors=1))
+    return MultiCriticPPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=1, seed=0,
+                          policy_kwargs=dict(shared_actor=True, net_arch=dict(pi=[64, 64], vf=[32])))
+
+
+def _expert_gap(model: MultiCriticPPO, episodes: int = 3) -> float:
+    """Mean squared difference between the model's deterministic action and the scripted fleet's, on its states."""
+    env = MultiQuadNavEnv(n_drones=2, observe_neighbors=1)
+    expert, gaps = PotentialFieldPolicy(env), []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=100 + episode)
+        for _ in range(60):
+            action = expert.predict(obs)[0]
+            gaps.append(np.mean((model.predict(obs, deterministic=True)[0] - action) ** 2))
+            obs, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+    return float(np.mean(gaps))
+
+
+def test_behavior_cloning_fits_the_expert_and_leaves_the_critics(tmp_path):
+    model = _nav_model()
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    before, critics = _expert_gap(model), [p.detach().clone() for p in model.policy.value_net.parameters()]
+    callback = BehaviorCloningCallback(expert_steps=1999, n_epochs=40, log_std=-1.0)
+    model.learn(0, callback=callback)  # the warm start alone
+    assert callback.cloned_steps == 2000  # 1000 steps of the 2 envs
+    assert callback.losses[-1] < 0.2 * callback.losses[0]
+    after = _expert_gap(model)
+    assert after < 0.2 * before, (before, after)
+    assert th.all(model.policy.log_std == -1.0)
+    assert all(th.equal(p, q) for p, q in zip(model.policy.value_net.parameters(), critics))
+    assert model.num_timesteps == 0  # the expert's steps are not PPO's
+
+
+def test_behavior_cloning_then_ppo_and_no_second_cloning(tmp_path):
+    model = _nav_model()
+    callback = BehaviorCloningCallback(expert_steps=256, n_epochs=2)
+    model.learn(128, callback=callback)
+    assert callback.cloned_steps == 256 and model.num_timesteps == 128 and model._n_updates == 1
+    model.save(tmp_path / "model.zip")
+    loaded = MultiCriticPPO.load(tmp_path / "model.zip", env=model.get_env())
+    actor = [p.detach().clone() for p in loaded.policy.action_net.parameters()]
+    loaded.learn(0, callback=callback)  # a trained model (loaded or resumed) is not cloned again
+    assert callback.cloned_steps == 0
+    assert all(th.equal(p, q) for p, q in zip(loaded.policy.action_net.parameters(), actor))
+
+
+def test_behavior_cloning_bad_input():
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=1, seed=0)
+    model = MultiCriticPPO("MlpPolicy", env, n_steps=64, batch_size=64, seed=0)
+    with pytest.raises(ValueError, match=r"the training env has no method 'scripted_action'"):
+        model.learn(0, callback=BehaviorCloningCallback(expert_steps=16))
+    with pytest.raises(ValueError, match=r"expert_steps must be an integer >= 1, got 0"):
+        BehaviorCloningCallback(expert_steps=0)
+    with pytest.raises(ValueError, match=r"noise_std >= 0"):
+        BehaviorCloningCallback(noise_std=-0.1)
+
+
+def test_value_warmup_freezes_the_actor_for_its_steps():
+    class Snapshot(BaseCallback):
+        def _on_training_start(self):
+            self.actor = [p.detach().clone() for p in cloning._actor_parameters()]
+            self.critics = [p.detach().clone() for p in self.model.policy.value_net.parameters()]
+
+        def _on_step(self):
+            return True
+
+    model = _nav_model()  # rollouts of 2 x 64 steps
+    cloning, snapshot = BehaviorCloningCallback(expert_steps=64, n_epochs=1, value_warmup_steps=128), Snapshot()
+    model.learn(128, callback=[cloning, snapshot])  # the cloning, then one update within the warm-up
+    assert cloning.cloned_steps == 64 and model._n_updates == 1
+    assert all(th.equal(p, q) for p, q in zip(cloning._actor_parameters(), snapshot.actor))
+    assert not all(th.equal(p, q) for p, q in zip(model.policy.value_net.parameters(), snapshot.critics))
+    assert all(p.requires_grad for p in model.policy.parameters())  # restored at the end of training
+    model.learn(128, callback=cloning, reset_num_timesteps=False)  # past it: the actor trains too
+    assert cloning.cloned_steps == 0
+    assert not any(th.equal(p, q) for p, q in zip(cloning._actor_parameters(), snapshot.actor))

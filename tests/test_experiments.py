@@ -100,14 +100,16 @@ def test_a_failed_run_is_reported_and_the_others_go_on(tmp_path):
     assert results[1]["status"] == "done"
 
 
-def test_the_env_arguments_of_a_grid_reach_its_envs_and_its_report(tmp_path):
+def test_the_env_arguments_and_callbacks_of_a_grid_reach_its_runs_and_its_report(tmp_path):
     from sb3_multicritic import MultiCriticPPO
 
-    specs = grid("quad_envs/MultiQuadNav-v0", [2], ["multi"], seeds=1, timesteps=128, hyperparams=HYPERPARAMS,
+    warm_start = [{"sb3_multicritic.common.callbacks.BehaviorCloningCallback": dict(expert_steps=64, n_epochs=2, log_std=-2.0)}]
+    specs = grid("quad_envs/MultiQuadNav-v0", [2], ["multi"], seeds=1, timesteps=128, hyperparams={**HYPERPARAMS, "callback": warm_start},
                  eval_episodes=1, env_kwargs=dict(observe_neighbors=1))
     assert run_grid(specs, tmp_path, workers=1)[0]["status"] == "done"
     model = MultiCriticPPO.load(tmp_path / specs[0].name / "model.zip")
     assert model.observation_space.shape == ((15 + 6) * 2,)  # trained on the env with one observed neighbour
+    assert model.policy.log_std.detach().numpy() == pytest.approx(-2.0, abs=0.05)  # the warm start ran (then 2 updates)
     assert json.loads((tmp_path / specs[0].name / "config.json").read_text())["env_kwargs"] == dict(observe_neighbors=1)
     report = write_report(tmp_path, tmp_path / "report").read_text()
     assert '- Env arguments besides the number of drones: `{"observe_neighbors": 1}`.' in report
@@ -115,13 +117,15 @@ def test_the_env_arguments_of_a_grid_reach_its_envs_and_its_report(tmp_path):
 
 def test_zoo_entry_env_kwargs_and_policy_kwargs_expression(tmp_path, monkeypatch):
     import sb3_multicritic.zoo
-    from sb3_multicritic.experiments.grid import zoo_env_kwargs, zoo_hyperparams
+    from sb3_multicritic.common.callbacks import BehaviorCloningCallback
+    from sb3_multicritic.experiments.grid import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
 
     config = tmp_path / "mcppo.yml"
     config.write_text("quad_envs/MultiQuadNav-v0:\n  n_envs: 2\n  n_timesteps: 1000\n  gamma: 0.99\n  critic: multi\n"
                       "  env_kwargs:\n    collision_penalty: 30.0\n"
                       "  policy_kwargs: \"dict(net_arch=dict(pi=[32, 32], vf=[16]), activation_fn=nn.ReLU)\"\n"
                       "  learning_rate: lin_0.001\n"
+                      "  callback:\n    - sb3_multicritic.common.callbacks.BehaviorCloningCallback:\n        expert_steps: 64\n"
                       "quad_envs/Arm-v0:\n  clip_range: exp_0.2\n")
     monkeypatch.setattr(sb3_multicritic.zoo, "default_config", lambda algo: config)
     hyperparams = zoo_hyperparams("quad_envs/MultiQuadNav-v0")
@@ -133,7 +137,11 @@ def test_zoo_entry_env_kwargs_and_policy_kwargs_expression(tmp_path, monkeypatch
     assert zoo_env_kwargs("quad_envs/QuadHover-v0") == {} and zoo_hyperparams("quad_envs/QuadHover-v0") == {}
     import torch as th
 
+    (callback,) = pop_callbacks(hyperparams)
+    assert isinstance(callback, BehaviorCloningCallback) and callback.expert_steps == 64
     assert hyperparams == dict(n_envs=2, gamma=0.99, policy_kwargs=dict(net_arch=dict(pi=[32, 32], vf=[16]), activation_fn=th.nn.ReLU))
+    assert "callback" not in grid("quad_envs/MultiQuadNav-v0", [2], ["multi"], 1, 100, from_scratch=True)[0].hyperparams
+    assert "callback" in grid("quad_envs/MultiQuadNav-v0", [2], ["multi"], 1, 100)[0].hyperparams
 
 
 def test_bad_backend(tmp_path):

@@ -3,13 +3,14 @@
 import imageio.v2 as imageio
 import matplotlib.image
 import numpy as np
+import pytest
 
 from sb3_multicritic import MultiCriticPPO
 from sb3_multicritic.__main__ import main
 
 
 def test_main_trains_saves_and_replays(tmp_path):
-    main(["--timesteps", "512", "--n-envs", "1", "--n-drones", "2", "--output", str(tmp_path)])
+    main(["--timesteps", "512", "--n-envs", "1", "--n-drones", "2", "--expert-steps", "128", "--output", str(tmp_path)])
     model = MultiCriticPPO.load(tmp_path / "model.zip")
     assert model.n_critics == 2 and model.critic == "multi" and model.num_timesteps >= 512
     frames = imageio.mimread(tmp_path / "replay.gif")
@@ -18,5 +19,6 @@ def test_main_trains_saves_and_replays(tmp_path):
     for name in ("trajectories.png", "learning_curve.png"):
         plot = matplotlib.image.imread(tmp_path / name)
         assert plot.shape[0] > 100 and plot[..., :3].std() > 0.01
-    assert model.n_steps == 512 and model.gamma == 0.98  # the shipped zoo_configs/mcppo.yml entry
+    assert model.n_steps == 512 and model.gamma == 0.99 and model.policy.shared_actor  # the shipped zoo_configs/mcppo.yml entry
+    assert model.policy.log_std.detach().numpy() == pytest.approx(-1.0, abs=0.05)  # the entry's warm start, then 512 PPO steps
     assert not (tmp_path / "checkpoint.zip").exists()

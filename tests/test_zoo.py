@@ -17,7 +17,13 @@ SMALL = ["-params", "n_envs:2", "n_steps:128", "batch_size:64", "n_epochs:2"]
 
 @pytest.mark.parametrize(("algo", "env_id"), ENTRIES, ids=[f"{algo}-{env_id}" for algo, env_id in ENTRIES])
 def test_every_config_entry_builds_and_trains(tmp_path, algo, env_id):
-    main(["train", "--algo", algo, "--env", env_id, "-n", "256", "-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0", *SMALL])
+    callbacks = yaml.safe_load((CONFIGS / f"{algo}.yml").read_text())[env_id].get("callback")
+    if callbacks:  # the entry's own callbacks, a warm start cut to a few steps
+        small = [{name: {**kwargs, "expert_steps": 64, "n_epochs": 2}} if "BehaviorCloning" in name else {name: kwargs}
+                 for callback in callbacks for name, kwargs in (callback.items() if isinstance(callback, dict) else [(callback, {})])]
+        callbacks = [f"callback:{small!r}"]
+    main(["train", "--algo", algo, "--env", env_id, "-n", "256", "-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0",
+          *SMALL, *(callbacks or [])])
     zips = list(tmp_path.glob(f"{algo}/*/*.zip"))
     assert len(zips) == 1
 

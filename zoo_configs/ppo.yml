@@ -12,7 +12,10 @@ sb3_multicritic/MultiAgentGoal-v0:
   n_steps: 256
   batch_size: 256
 
-# 4-drone navigation, direction commands. Untuned.
+# 4-drone navigation, direction commands. Untuned. The warm start of the mcppo entry does not carry over to SB3's
+# joint actor: cloning the scripted fleet into PPO's MlpPolicy (net_arch pi/vf [256, 256], env_kwargs
+# observe_neighbors 3, BehaviorCloningCallback expert_steps 40000, seed 0) gives 38% of drones at target and 15% of
+# episodes with a collision on the 100 evaluation episodes (the shared actor's clone: 100% / 0%).
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e6

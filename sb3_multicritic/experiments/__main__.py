@@ -27,6 +27,7 @@ def main(argv: list[str] | None = None) -> None:
     run.add_argument("--critics", nargs="+", choices=["single", "hybrid", "multi"])
     run.add_argument("--seeds", type=int)
     run.add_argument("--timesteps", type=int, help="budget per run in env steps")
+    run.add_argument("--from-scratch", action="store_true", help="without the entry's callbacks (its warm start)")
     run.add_argument("--backend", choices=["local", "ray"], default="local")
     run.add_argument("--workers", type=int, help="parallel runs (default: the number of cores)")
     run.add_argument("--ray-address", help="an existing Ray cluster (default: a local instance)")
@@ -43,7 +44,7 @@ def main(argv: list[str] | None = None) -> None:
     overrides = [key for key in ("env_id", "n_drones", "critics", "seeds", "timesteps") if getattr(args, key) is not None]
     for key in overrides:
         settings[key] = getattr(args, key)
-    specs = grid(**settings)
+    specs = grid(**settings, from_scratch=args.from_scratch)
     origin = f"{args.profile} profile" + (f", overriding {', '.join(overrides)}" if overrides else "")
     console.print(f"{len(specs)} runs of {settings['timesteps']:,} steps ({origin}) in {args.root}, {args.backend} backend")
     results = run_grid(specs, args.root, backend=args.backend, workers=args.workers, ray_address=args.ray_address)

@@ -13,7 +13,10 @@ import time
 import traceback
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.callbacks import BaseCallback
 
 #: ``quick`` fits the 2-core development machine in about an hour; ``paper`` is the paper's grid, for a cluster.
 PROFILES: dict[str, dict[str, Any]] = {
@@ -23,7 +26,7 @@ PROFILES: dict[str, dict[str, Any]] = {
                   seeds=8, timesteps=2_000_000),
 }
 #: rl_zoo3 keys of a zoo_configs entry that are not MultiCriticPPO arguments.
-_ZOO_ONLY = ("n_envs", "n_timesteps", "policy", "env_kwargs", "normalize")
+_ZOO_ONLY = ("n_envs", "n_timesteps", "policy", "env_kwargs", "normalize", "callback")
 
 
 @dataclass(frozen=True)
@@ -48,14 +51,18 @@ class RunSpec:
 
 def grid(env_id: str, n_drones: list[int], critics: list[str], seeds: int, timesteps: int,
          hyperparams: dict[str, Any] | None = None, eval_episodes: int = 10,
-         env_kwargs: dict[str, Any] | None = None) -> list[RunSpec]:
+         env_kwargs: dict[str, Any] | None = None, from_scratch: bool = False) -> list[RunSpec]:
     """
     Every (n, critic, seed) run, seeds first so that an interrupted grid has comparable cells done.
 
-    :param hyperparams: MultiCriticPPO arguments (and ``n_envs``); default: the env's entry in ``zoo_configs/mcppo.yml``
+    :param hyperparams: MultiCriticPPO arguments (and ``n_envs``, ``callback``); default: the env's entry in
+        ``zoo_configs/mcppo.yml``
     :param env_kwargs: env arguments besides ``n_drones``; default: that entry's ``env_kwargs``
+    :param from_scratch: drop the ``callback`` key (the navigation entry's warm start by behavior cloning)
     """
     hyperparams = zoo_hyperparams(env_id) if hyperparams is None else hyperparams
+    if from_scratch:
+        hyperparams = {key: value for key, value in hyperparams.items() if key != "callback"}
     env_kwargs = zoo_env_kwargs(env_id) if env_kwargs is None else env_kwargs
     return [
         RunSpec(env_id, n, critic, seed, int(timesteps), hyperparams, eval_episodes, env_kwargs)
@@ -76,14 +83,14 @@ def _zoo_entry(env_id: str) -> tuple[Path | None, dict[str, Any]]:
 def zoo_hyperparams(env_id: str) -> dict[str, Any]:
     """
     The MultiCriticPPO arguments of the env's entry in the shipped ``zoo_configs/mcppo.yml`` (empty if none),
-    ``n_envs`` kept. As in rl_zoo3, a ``policy_kwargs`` string is evaluated as a Python expression and
+    ``n_envs`` and ``callback`` kept (see :func:`pop_callbacks`). As in rl_zoo3, a ``policy_kwargs`` string is evaluated as a Python expression and
     ``"lin_<value>"`` for ``learning_rate``, ``clip_range`` or ``clip_range_vf`` decays linearly from value to 0.
     """
     import torch as th
     from stable_baselines3.common.utils import LinearSchedule
 
     path, entry = _zoo_entry(env_id)
-    hyperparams = {key: value for key, value in entry.items() if key == "n_envs" or key not in _ZOO_ONLY and key != "critic"}
+    hyperparams = {key: value for key, value in entry.items() if key in ("n_envs", "callback") or key not in _ZOO_ONLY and key != "critic"}
     if isinstance(hyperparams.get("policy_kwargs"), str):
         hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"], {"__builtins__": {}}, {"dict": dict, "nn": th.nn})
     for key in ("learning_rate", "clip_range", "clip_range_vf"):
@@ -93,6 +100,16 @@ def zoo_hyperparams(env_id: str) -> dict[str, Any]:
                 raise ValueError(f"{path}: {env_id}: {key}={value!r}; expected a number or 'lin_<number>'")
             hyperparams[key] = LinearSchedule(float(value[len("lin_"):]), 0.0, 1.0)
     return hyperparams
+
+
+def pop_callbacks(hyperparams: dict[str, Any]) -> list["BaseCallback"]:
+    """
+    Remove the ``callback`` key of a zoo_configs entry from ``hyperparams`` and build its callbacks as rl_zoo3
+    does (a class path, or a list of class paths or ``{class path: keyword arguments}``).
+    """
+    from rl_zoo3.utils import get_callback_list
+
+    return get_callback_list({"callback": hyperparams.pop("callback", None)})
 
 
 def zoo_env_kwargs(env_id: str) -> dict[str, Any]:
@@ -133,6 +150,7 @@ def run_one(spec: RunSpec, root: str | Path) -> dict[str, Any]:
 def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     import gymnasium as gym
     import torch as th
+    from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.env_util import make_vec_env
 
     import quad_envs  # noqa: F401  (registers the env ids in worker processes)
@@ -146,13 +164,14 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     _write_json(folder / "config.json", asdict(spec))
     hyperparams = dict(spec.hyperparams)
     n_envs = int(hyperparams.pop("n_envs", 4))
+    callbacks = [FleetMetricsCallback(), *pop_callbacks(hyperparams)]
     env_kwargs = {**spec.env_kwargs, "n_drones": spec.n_drones}
     env = make_vec_env(spec.env_id, n_envs=n_envs, seed=spec.seed, env_kwargs=env_kwargs)
     logger = attempt_logger(folder)
     model_kwargs = dict(policy="MlpPolicy", critic=spec.critic, seed=spec.seed, **hyperparams)
     save_freq = max(spec.timesteps // 10, 1)
     model = train_with_checkpoints(MultiCriticPPO, env, spec.timesteps, folder, save_freq, model_kwargs=model_kwargs,
-                                   callback=FleetMetricsCallback(), logger=logger)
+                                   callback=CallbackList(callbacks), logger=logger)
     save_atomically(model, folder / "model.zip")
 
     eval_env = gym.make(spec.env_id, **env_kwargs).unwrapped
