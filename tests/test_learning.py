@@ -1,4 +1,5 @@
-"""Each critic mode learns the toy env within a small budget, far beyond the noise of a random policy."""
+"""Each critic mode learns the toy env within a small budget, far beyond the noise of a random policy; the
+navigation entry's warm start reaches its bar."""
 
 import numpy as np
 import pytest
@@ -62,3 +63,23 @@ def test_multi_critic_learns_eight_imbalanced_agents():
         returns.append(total / np.array(kwargs["reward_scales"]))  # per-agent distances, unscaled
     per_agent = np.mean(returns, axis=0)
     assert np.all(per_agent > -20.0), per_agent  # a random policy scores about -34 per agent
+
+
+@pytest.mark.slow
+def test_the_navigation_entry_warm_start_avoids_collisions():
+    """The shipped 4-drone navigation entry's warm start alone (slow): the clone of the scripted fleet gets 90% of the
+    drones to their targets with at most 5% of episodes in a collision, the bar its PPO fine-tuning keeps."""
+    import gymnasium as gym
+
+    import quad_envs  # noqa: F401  (registers the env ids)
+    from sb3_multicritic.evaluation import evaluate
+    from sb3_multicritic.experiments.grid import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
+
+    env_id = "quad_envs/MultiQuadNav-v0"
+    hyperparams, env_kwargs = zoo_hyperparams(env_id), {**zoo_env_kwargs(env_id), "n_drones": 4}
+    callbacks = pop_callbacks(hyperparams)
+    env = make_vec_env(env_id, n_envs=hyperparams.pop("n_envs"), seed=0, env_kwargs=env_kwargs)
+    model = MultiCriticPPO("MlpPolicy", env, critic="multi", seed=0, **hyperparams)
+    model.learn(0, callback=callbacks)
+    metrics = evaluate(model, gym.make(env_id, **env_kwargs).unwrapped, 20, seed=500_000)
+    assert metrics["at_target_rate"] >= 0.9 and metrics["collision_rate"] <= 0.05, metrics
