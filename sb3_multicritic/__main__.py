@@ -1,7 +1,7 @@
 """``python -m sb3_multicritic``: train MultiCriticPPO on a 4-drone navigation fleet with the shipped
 ``zoo_configs/mcppo.yml`` entry (its warm start by behavior cloning the scripted fleet, then PPO for a short
-budget), save the zip, plot the learning curve, replay one episode to a
-GIF and a trajectory plot, print a summary. Run again after an interruption, it resumes from its checkpoint."""
+budget), save the zip, plot the learning curve, replay one episode to a GIF and a trajectory plot, print a
+summary. Run again after an interruption, it resumes from its checkpoint."""
 
 import argparse
 import shutil

@@ -62,6 +62,10 @@ def test_unknown_command():
         ({"n_timesteps": 100, "n_steps": "many"}, r"n_steps='many' has type str, expected int"),
         ({"n_timesteps": 100, "gamma": True}, r"gamma=True has type bool, expected float"),
         ({"n_timesteps": 100, "critic": "dual"}, r"critic='dual', expected one of \('single', 'hybrid', 'multi'\)"),
+        ({"callback": [{"sb3_multicritic.common.callbacks.BehaviorCloningCallback": {"expert_step": 10}}]},
+         r"callback sb3_multicritic.common.callbacks.BehaviorCloningCallback: unknown argument 'expert_step'; expected one of "
+         r"\['batch_size', 'expert_method', 'expert_steps'"),
+        ({"callback": "sb3_multicritic.NoSuchCallback"}, r"callback 'sb3_multicritic.NoSuchCallback' is not an importable class path"),
     ],
 )
 def test_bad_config_files_are_refused_before_training(tmp_path, entry, match):

@@ -67,7 +67,8 @@ class BehaviorCloningCallback(BaseCallback):
     :param learning_rate: Adam's learning rate for the cloning
     :param log_std: if given, the policy's ``log_std`` after cloning: the exploration noise PPO starts from
     :param value_warmup_steps: for this many env steps after the cloning, PPO's updates train the value functions
-        only (the actor frozen), so that the clone is not updated with the advantages of untrained critics
+        only (the actor frozen), so that the clone is not updated with the advantages of untrained critics (a
+        training resumed from a checkpoint goes on without it)
     """
 
     def __init__(self, expert_method: str = "scripted_action", expert_steps: int = 40_000, noise_std: float = 0.3,

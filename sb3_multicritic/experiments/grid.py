@@ -83,8 +83,9 @@ def _zoo_entry(env_id: str) -> tuple[Path | None, dict[str, Any]]:
 def zoo_hyperparams(env_id: str) -> dict[str, Any]:
     """
     The MultiCriticPPO arguments of the env's entry in the shipped ``zoo_configs/mcppo.yml`` (empty if none),
-    ``n_envs`` and ``callback`` kept (see :func:`pop_callbacks`). As in rl_zoo3, a ``policy_kwargs`` string is evaluated as a Python expression and
-    ``"lin_<value>"`` for ``learning_rate``, ``clip_range`` or ``clip_range_vf`` decays linearly from value to 0.
+    ``n_envs`` and ``callback`` kept (see :func:`pop_callbacks`). As in rl_zoo3, a ``policy_kwargs`` string is
+    evaluated as a Python expression and ``"lin_<value>"`` for ``learning_rate``, ``clip_range`` or
+    ``clip_range_vf`` decays linearly from value to 0.
     """
     import torch as th
     from stable_baselines3.common.utils import LinearSchedule

@@ -76,10 +76,32 @@ def validate_config(path: str | Path, algo: str) -> dict[str, dict[str, Any]]:
             expected = _expected_type(default)
             if key not in ZOO_KEYS and expected is not None and not _matches(value, expected):
                 raise ValueError(f"{path}: {env_id}: {key}={value!r} has type {type(value).__name__}, expected {expected.__name__}")
+        _check_callbacks(path, env_id, (entry or {}).get("callback"))
         for key, allowed in (("critic", ("single", "hybrid", "multi")), ("ratio", ("joint", "per_agent", "per_dim"))):
             if key in (entry or {}) and key in parameters and entry[key] not in allowed:
                 raise ValueError(f"{path}: {env_id}: {key}={entry[key]!r}, expected one of {allowed}")
     return entries
+
+
+def _check_callbacks(path: Path, env_id: str, callbacks: Any) -> None:
+    """Every ``callback`` of an entry an importable class, called with arguments it takes (as rl_zoo3 will)."""
+    import importlib
+
+    if callbacks is None:
+        return
+    for callback in callbacks if isinstance(callbacks, list) else [callbacks]:
+        name, kwargs = next(iter(callback.items())) if isinstance(callback, dict) and len(callback) == 1 else (callback, {})
+        module, _, attribute = str(name).rpartition(".")
+        try:
+            cls = getattr(importlib.import_module(module), attribute)
+        except (ImportError, AttributeError, ValueError):
+            raise ValueError(f"{path}: {env_id}: callback {name!r} is not an importable class path "
+                             f"(expected e.g. sb3_multicritic.common.callbacks.BehaviorCloningCallback)") from None
+        parameters = inspect.signature(cls.__init__).parameters
+        for key in kwargs or {}:
+            if key not in parameters:
+                raise ValueError(f"{path}: {env_id}: callback {name}: unknown argument {key!r}; expected one of "
+                                 f"{sorted(parameters.keys() - {'self', 'args', 'kwargs'})}")
 
 
 def _expected_type(default: Any) -> type | None:
