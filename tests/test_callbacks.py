@@ -132,3 +132,18 @@ def test_value_warmup_freezes_the_actor_for_its_steps():
     model.learn(128, callback=cloning, reset_num_timesteps=False)  # past it: the actor trains too
     assert cloning.cloned_steps == 0
     assert not any(th.equal(p, q) for p, q in zip(cloning._actor_parameters(), snapshot.actor))
+
+
+def test_behavior_cloning_through_subprocesses_and_vecnormalize():
+    from stable_baselines3.common.vec_env import SubprocVecEnv, VecNormalize
+
+    env = VecNormalize(make_vec_env(MultiQuadNavEnv, n_envs=2, seed=0, env_kwargs=dict(n_drones=2), vec_env_cls=SubprocVecEnv),
+                      norm_reward=False)
+    try:
+        model = MultiCriticPPO("MlpPolicy", env, n_steps=64, batch_size=64, seed=0)
+        callback = BehaviorCloningCallback(expert_steps=64, n_epochs=1)
+        seen = env.obs_rms.count
+        model.learn(0, callback=callback)
+        assert callback.cloned_steps == 64 and env.obs_rms.count == pytest.approx(seen + 2 + 64)  # the reset, then the expert's steps
+    finally:
+        env.close()
