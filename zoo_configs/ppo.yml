@@ -12,8 +12,11 @@ sb3_multicritic/MultiAgentGoal-v0:
   n_steps: 256
   batch_size: 256
 
-# 4-drone navigation, direction commands. Untuned. The warm start of the mcppo entry does not carry over to SB3's
-# joint actor: cloning the scripted fleet into PPO's MlpPolicy (net_arch pi/vf [256, 256], env_kwargs
+# 4-drone navigation, direction commands, from scratch. Measured (seed 0, 2M steps with the zoo launcher, 56 min
+# sharing the 2 cores; then python -m sb3_multicritic.evaluation MODEL --env quad_envs/MultiQuadNav-v0 --episodes
+# 100): 84.8% of drones at target, 16% of episodes with a collision (1M steps: 76.2% / 21%), like the mcppo
+# variants from scratch; short of the bar the mcppo entry reaches with its warm start, which does not carry over
+# to SB3's joint actor: cloning the scripted fleet into PPO's MlpPolicy (net_arch pi/vf [256, 256], env_kwargs
 # observe_neighbors 3, BehaviorCloningCallback expert_steps 40000, seed 0) gives 38% of drones at target and 15% of
 # episodes with a collision on the 100 evaluation episodes (the shared actor's clone: 100% / 0%).
 quad_envs/MultiQuadNav-v0:
