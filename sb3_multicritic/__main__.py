@@ -36,6 +36,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path, default=Path("runs/mcppo_nav4"))
     args = parser.parse_args(argv)
+    if args.expert_steps is not None and args.expert_steps < 1:
+        parser.error(f"--expert-steps must be a positive number of steps, got {args.expert_steps}")
     th.set_num_threads(1)
     console = Console()
 
@@ -44,7 +46,8 @@ def main(argv: list[str] | None = None) -> None:
     callbacks = [FleetMetricsCallback(), *pop_callbacks(hyperparams)]  # the entry's warm start by behavior cloning
     for callback in callbacks:
         if isinstance(callback, BehaviorCloningCallback):
-            callback.expert_steps = args.expert_steps if args.expert_steps is not None else callback.expert_steps
+            if args.expert_steps is not None:
+                callback.expert_steps = args.expert_steps
             callback.verbose = max(callback.verbose, 1)
     n_envs = args.n_envs or config_envs
     env_kwargs = {**zoo_env_kwargs(ENV_ID), "n_drones": args.n_drones}
