@@ -1,5 +1,6 @@
 """Reward vectors from other ecosystems: MO-Gymnasium, PettingZoo, and duplicated Gymnasium tasks."""
 
+import importlib
 from typing import Any
 
 import gymnasium as gym
@@ -9,7 +10,6 @@ import pytest
 from gymnasium import spaces
 from gymnasium.utils.env_checker import check_env
 from mo_gymnasium.wrappers import LinearReward
-from mpe2 import simple_spread_v3
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_multicritic import (
@@ -20,7 +20,7 @@ from sb3_multicritic import (
     make_mo_env,
     make_pettingzoo_env,
 )
-from sb3_multicritic.common.joint_envs import require
+from sb3_multicritic.common.joint_envs import newest_version, require
 
 
 class RecordingEnv(gym.Env):
@@ -95,7 +95,7 @@ def test_trains_on_an_mo_gymnasium_env():
 
 
 def test_trains_on_a_pettingzoo_parallel_env():
-    make = lambda: make_pettingzoo_env("mpe2.simple_spread_v3", continuous_actions=True, N=3, max_cycles=25)  # noqa: E731
+    make = lambda: make_pettingzoo_env("mpe2.simple_spread", continuous_actions=True, N=3, max_cycles=25)  # noqa: E731
     check_env(make(), skip_render_check=True)
     model = MultiCriticPPO("MlpPolicy", make_vec_env(make, n_envs=2, seed=0), critic="multi", n_steps=64, batch_size=64, n_epochs=2)
     assert model.n_critics == 3 and model.action_groups == [5, 5, 5]
@@ -195,8 +195,9 @@ def test_pettingzoo_joint_env_routes_actions_and_masks_agents_that_leave():
 
 
 def test_pettingzoo_joint_env_equals_the_parallel_env_step_by_step():
-    env = PettingZooJointEnv(simple_spread_v3.parallel_env(continuous_actions=True, N=3, max_cycles=10))
-    reference = simple_spread_v3.parallel_env(continuous_actions=True, N=3, max_cycles=10)
+    simple_spread = importlib.import_module(newest_version("mpe2.simple_spread"))
+    env = PettingZooJointEnv(simple_spread.parallel_env(continuous_actions=True, N=3, max_cycles=10))
+    reference = simple_spread.parallel_env(continuous_actions=True, N=3, max_cycles=10)
     obs, _ = env.reset(seed=4)
     expected, _ = reference.reset(seed=4)
     np.testing.assert_array_equal(obs, np.concatenate([expected[a] for a in reference.possible_agents]))
@@ -229,7 +230,7 @@ def test_pettingzoo_env_with_discrete_actions_or_spaces_that_do_not_fit():
     with pytest.raises(TypeError, match=r"agent 'a' has action space Discrete\(5\)"):
         PettingZooJointEnv(FakeParallelEnv(action_space=spaces.Discrete(5)))
     with pytest.raises(TypeError, match="agent 'agent_0' has action space Discrete"):
-        make_pettingzoo_env("mpe2.simple_spread_v3", continuous_actions=False)
+        make_pettingzoo_env("mpe2.simple_spread", continuous_actions=False)
     with pytest.raises(TypeError, match="agent 'a' has observation space Dict"):
         PettingZooJointEnv(FakeParallelEnv(observation_space=spaces.Dict(x=spaces.Box(0, 1, (1,)))))
 
@@ -255,3 +256,11 @@ def test_multi_task_env_of_unsupported_spaces():
 def test_a_missing_extra_is_named():
     with pytest.raises(ImportError, match=r"pip install 'sb3-multicritic\[mo\]'"):
         require("mo_gymnasium_that_does_not_exist", "mo")
+
+
+def test_an_unversioned_env_name_takes_the_newest_version_installed():
+    module = newest_version("mpe2.simple_spread")
+    assert module.startswith("mpe2.simple_spread_v")
+    assert newest_version("mpe2.simple_spread_v3") == "mpe2.simple_spread_v3"  # a pinned version is kept
+    with pytest.raises(ImportError, match="ships no version of 'no_such_env'"):
+        newest_version("mpe2.no_such_env")

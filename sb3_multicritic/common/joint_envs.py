@@ -2,6 +2,7 @@
 environment duplication) and PettingZoo parallel envs. Observations are concatenated, the action is split,
 each component's reward goes to the reward vector, and components that end early wait masked."""
 
+import re
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -144,7 +145,7 @@ class PettingZooJointEnv(JointEnv):
     agent; per-agent rewards are the reward vector. Agents that leave early are masked through
     ``info["alive"]`` with zero slots; the episode is over when every agent is done.
 
-    :param env: the parallel env (e.g. ``mpe2.simple_spread_v3.parallel_env(continuous_actions=True)``)
+    :param env: the parallel env (e.g. ``mpe2.simple_spread_v4.parallel_env(continuous_actions=True)``)
     """
 
     def __init__(self, env: Any):
@@ -202,13 +203,37 @@ def require(module: str, extra: str) -> Any:
         raise ImportError(f"{module} is not installed: install it with pip install 'sb3-multicritic[{extra}]'") from error
 
 
+def newest_version(module: str) -> str:
+    """
+    The newest versioned module of an unversioned env name: ``"mpe2.simple_spread"`` -> ``"mpe2.simple_spread_v4"``
+    when the installed release ships ``simple_spread_v3`` and ``simple_spread_v4``. A versioned name is returned as is,
+    so that a user can pin one.
+
+    :raises ImportError: when the package ships no version of the env
+    """
+    package, _, name = module.rpartition(".")
+    if re.search(r"_v\d+$", name) or not package:
+        return module
+    import pkgutil
+
+    found = {}
+    for info in pkgutil.iter_modules(require(package, "pettingzoo").__path__):
+        match = re.fullmatch(re.escape(name) + r"_v(\d+)", info.name)
+        if match:
+            found[int(match.group(1))] = f"{package}.{info.name}"
+    if not found:
+        raise ImportError(f"{package} ships no version of {name!r} (no module {name}_v<N> in {package})")
+    return found[max(found)]
+
+
 def make_pettingzoo_env(module: str, **env_kwargs: Any) -> PettingZooJointEnv:
     """
     ``PettingZooJointEnv(import_module(module).parallel_env(**env_kwargs))``, e.g.
-    ``make_pettingzoo_env("mpe2.simple_spread_v3", continuous_actions=True)``.
+    ``make_pettingzoo_env("mpe2.simple_spread", continuous_actions=True)``; an unversioned name takes the newest
+    version the installed package ships (:func:`newest_version`).
     """
     require("pettingzoo", "pettingzoo")
-    return PettingZooJointEnv(require(module, "pettingzoo").parallel_env(**env_kwargs))
+    return PettingZooJointEnv(require(newest_version(module), "pettingzoo").parallel_env(**env_kwargs))
 
 
 def make_mo_env(env_id: str, weights: Sequence[float] | None = None, **env_kwargs: Any) -> gym.Env:
