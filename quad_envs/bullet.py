@@ -5,6 +5,7 @@ import itertools
 import numpy as np
 import pybullet as p
 
+from quad_envs.controllers import rotation_matrices
 from quad_envs.model import QuadrotorModel
 
 #: Where removed (or not yet joined) drones wait, far outside any arena.
@@ -127,3 +128,73 @@ class BulletFleet:
         if self.client is not None and p.isConnected(self.client):
             p.disconnect(self.client)
         self.client = None
+
+
+class BulletPhysics:
+    """
+    The Bullet backend of :class:`quad_envs.fleet_task.FleetTask` (one env): the body wrench of each drone applied in
+    every physics substep and the state read back from Bullet.
+
+    :param model: the quadrotor
+    :param n_drones: drones in the world
+    :param physics_hz: Bullet's step rate
+    :param drag_coefficient: airspeed drag, kg/s
+    :param gui: connect to the GUI instead of DIRECT
+    """
+
+    def __init__(self, model: QuadrotorModel, n_drones: int, physics_hz: int, drag_coefficient: float, gui: bool = False):
+        self.model = model
+        self.drag = float(drag_coefficient)
+        self.fleet = BulletFleet(n_drones, model, physics_hz, gui=gui)
+
+    def place(self, e: int, i: int, position: np.ndarray) -> None:
+        self.fleet.place(i, position)
+
+    def park(self, e: int, i: int) -> None:
+        self.fleet.park(i)
+
+    def contact_pairs(self, e: int) -> set[tuple[int, int]]:
+        return self.fleet.contacts()[0]
+
+    def body_wrench(self, state: np.ndarray, rotor_thrust: np.ndarray, wind: np.ndarray, rot: np.ndarray) -> tuple[list, list]:
+        """
+        Body-frame force (rotor thrust plus airspeed drag ``drag (wind - v)``) and torque per drone, (N, 3) each as
+        lists for :meth:`BulletFleet.apply`.
+        """
+        thrust, torque = self.model.wrench(rotor_thrust)
+        force = np.zeros((len(state), 3))
+        force[:, 2] = thrust
+        if self.drag > 0:
+            aero = self.drag * (wind - state[:, 7:10])
+            force += np.matmul(aero[:, None, :], rot)[:, 0]
+        return force.tolist(), torque.tolist()
+
+    def advance_motor(self, state: np.ndarray, alive: np.ndarray, rotor_thrust: np.ndarray, wind: np.ndarray, substeps: int) -> None:
+        """Rotor thrusts (1, N, 4) and drag held over ``substeps``; ``state`` (1, N, 13) read back from Bullet."""
+        active = _indices(alive[0])
+        forces, torques = self.body_wrench(state[0], rotor_thrust[0], wind[0], rotation_matrices(state[0, :, 3:7]))
+        for _ in range(substeps):
+            self.fleet.apply(active, forces, torques)
+            self.fleet.step()
+        state[0] = self.fleet.states(active)
+
+    def advance_direction(self, state: np.ndarray, alive: np.ndarray, controller, wind: np.ndarray, substeps: int) -> np.ndarray:
+        """The attitude loop of the planned ``controller`` at every substep; returns the last rotor thrusts (1, N, 4)."""
+        s, active = state[0], _indices(alive[0])
+        for _ in range(substeps):
+            rot = rotation_matrices(s[:, 3:7])
+            rotor = controller.rotor_thrusts(rot, s[:, 10:13]) * alive[0][:, None]
+            forces, torques = self.body_wrench(s, rotor, wind[0], rot)
+            self.fleet.apply(active, forces, torques)
+            self.fleet.step()
+            s = self.fleet.states(active)
+        state[0] = s
+        return rotor[None]
+
+    def close(self) -> None:
+        self.fleet.close()
+
+
+def _indices(mask: np.ndarray) -> list[int]:
+    """The indices where ``mask`` holds, as the list the hot path of :class:`BulletFleet` takes."""
+    return list(range(len(mask))) if mask.all() else np.flatnonzero(mask).tolist()

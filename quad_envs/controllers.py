@@ -62,8 +62,8 @@ class VelocityController:
         self.k_attitude, self.k_rate = 400.0, 36.0  # attitude loop: ~20 rad/s, damping 0.9 (per unit inertia)
         self.max_reference_error = 0.3  # m: the reference never runs further ahead than this
         self.inertia = np.asarray(model.inertia)
-        self._mixer = model.allocation_inverse.T
-        self._torque_gains = (-0.5 * self.k_attitude * self.inertia, -self.k_rate * self.inertia)
+        self.mixer = np.ascontiguousarray(model.allocation_inverse.T)  # [thrust, torques] -> rotor thrusts
+        self.torque_gains = np.stack([-0.5 * self.k_attitude * self.inertia, -self.k_rate * self.inertia])
         self.reference = np.zeros((n_drones, 3))
         self.force = np.zeros((n_drones, 3))
         self.attitude = np.tile(np.eye(3), (n_drones, 1, 1))
@@ -122,5 +122,5 @@ class VelocityController:
         relative = self.attitude.transpose(0, 2, 1) @ rot
         err_rot = relative[:, _VEE_ROWS, _VEE_COLS] - relative[:, _VEE_COLS, _VEE_ROWS]  # twice vee(R_d^T R - R^T R_d)/2
         rate_body = (ang_vel[:, None, :] @ rot)[:, 0]
-        wrench[:, 1:] = self._torque_gains[0] * err_rot + self._torque_gains[1] * rate_body
-        return np.minimum(np.maximum(wrench @ self._mixer, 0.0), self.model.max_rotor_thrust)
+        wrench[:, 1:] = self.torque_gains[0] * err_rot + self.torque_gains[1] * rate_body
+        return np.minimum(np.maximum(wrench @ self.mixer, 0.0), self.model.max_rotor_thrust)

@@ -5,6 +5,32 @@ from typing import Any
 import numpy as np
 
 from quad_envs.fleet_env import QuadFleetEnv
+from quad_envs.fleet_task import FleetTask
+
+
+class HoverTask(FleetTask):
+    """The hover task over arrays with an env axis: see :class:`QuadHoverEnv` for its description."""
+
+    def __init__(self, n_envs: int, physics: Any, n_drones: int = 1, action_model: str = "motor", **kwargs: Any):
+        super().__init__(n_envs, physics, n_drones=n_drones, action_model=action_model, **kwargs)
+
+    def draw_starts_and_targets(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        spacing = 2.0 * self.safety_radius + 0.3
+        x = (np.arange(self.n_drones) - (self.n_drones - 1) / 2.0) * spacing
+        targets = np.stack([x, np.zeros(self.n_drones), np.ones(self.n_drones)], axis=1)
+        offset = rng.uniform(-1.0, 1.0, (self.n_drones, 3))
+        offset *= 0.1 * rng.uniform(0.0, 1.0, (self.n_drones, 1)) / np.linalg.norm(offset, axis=1, keepdims=True)
+        return targets + offset, targets
+
+    def reward_terms(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, Any]:
+        rpm = self.model.rpm(self.rotor_thrust)
+        return {
+            "alive": np.ones((self.n_envs, self.n_drones)),
+            "position": -2.0 * self.distance,
+            "attitude": -0.5 * self.tilt(),
+            "balance": -0.5 * rpm.std(axis=-1) / self.model.hover_rpm,
+            "crash": -10.0 * (events["crashed"] | events["collided"]),
+        }
 
 
 class QuadHoverEnv(QuadFleetEnv):
@@ -35,24 +61,4 @@ class QuadHoverEnv(QuadFleetEnv):
     * v0: initial version
     """
 
-    def __init__(self, n_drones: int = 1, action_model: str = "motor", **kwargs: Any):
-        super().__init__(n_drones=n_drones, action_model=action_model, **kwargs)
-
-    def _draw_starts_and_targets(self) -> tuple[np.ndarray, np.ndarray]:
-        spacing = 2.0 * self.safety_radius + 0.3
-        x = (np.arange(self.n_drones) - (self.n_drones - 1) / 2.0) * spacing
-        targets = np.stack([x, np.zeros(self.n_drones), np.ones(self.n_drones)], axis=1)
-        offset = self.np_random.uniform(-1.0, 1.0, (self.n_drones, 3))
-        offset *= 0.1 * self.np_random.uniform(0.0, 1.0, (self.n_drones, 1)) / np.linalg.norm(offset, axis=1, keepdims=True)
-        return targets + offset, targets
-
-    def _reward_terms(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, Any]:
-        distance = self._distance
-        rpm = self.model.rpm(self._rotor_thrust)
-        return {
-            "alive": np.ones(self.n_drones),
-            "position": -2.0 * distance,
-            "attitude": -0.5 * self._tilt(),
-            "balance": -0.5 * rpm.std(axis=1) / self.model.hover_rpm,
-            "crash": -10.0 * (events["crashed"] | events["collided"]),
-        }
+    task_class = HoverTask

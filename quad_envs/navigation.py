@@ -3,10 +3,10 @@
 from typing import Any
 
 import numpy as np
-
 from gymnasium import spaces
 
-from quad_envs.fleet_env import OBS_PER_DRONE, QuadFleetEnv
+from quad_envs.fleet_env import QuadFleetEnv
+from quad_envs.fleet_task import OBS_PER_DRONE, FleetTask
 
 NEIGHBOR_RANGE = 1.0  # m: the scale of a neighbour's relative position (clipped: further reads as 1 m)
 NEIGHBOR_SPEED = 2.0  # m/s: the scale of a neighbour's relative velocity
@@ -31,6 +31,100 @@ def draw_separated(rng: np.random.Generator, n: int, low: np.ndarray, high: np.n
                 "enlarge arena_half_width or lower safety_radius"
             )
     return points
+
+
+class NavigationTask(FleetTask):
+    """The navigation task over arrays with an env axis: see :class:`MultiQuadNavEnv` for its description."""
+
+    def __init__(self, n_envs: int, physics: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0,
+                 proximity_horizon: float = 0.0, collision_penalty: float = 10.0, observe_neighbors: int = 0,
+                 swap_probability: float = 0.0, **kwargs: Any):
+        if isinstance(observe_neighbors, (bool, np.bool_)) or not isinstance(observe_neighbors, (int, np.integer)) or observe_neighbors < 0:
+            raise ValueError(f"observe_neighbors must be an integer >= 0, got {observe_neighbors!r}")
+        for name, value in (("proximity_margin", proximity_margin), ("proximity_penalty", proximity_penalty),
+                            ("proximity_horizon", proximity_horizon), ("collision_penalty", collision_penalty)):
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not 0.0 <= swap_probability <= 1.0:
+            raise ValueError(f"swap_probability must be a probability in [0, 1], got {swap_probability!r}")
+        if proximity_penalty > 0 and proximity_margin == 0:
+            raise ValueError("proximity_margin must be > 0 when proximity_penalty > 0 (the width of the proximity zone, m)")
+        super().__init__(n_envs, physics, **kwargs)
+        self.observe_neighbors = int(observe_neighbors)
+        per_drone = OBS_PER_DRONE + 6 * self.observe_neighbors
+        self.observation_space = spaces.Box(-1.0, 1.0, (self.n_drones * per_drone,), dtype=np.float32)
+        self.swap_probability = float(swap_probability)
+        self.proximity_margin, self.proximity_penalty = float(proximity_margin), float(proximity_penalty)
+        self.proximity_horizon = float(proximity_horizon)
+        self.collision_penalty = float(collision_penalty)
+
+    def draw_starts_and_targets(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        margin = 0.3
+        low = np.array([-self.arena_half_width + margin, -self.arena_half_width + margin, 0.5])
+        high = np.array([self.arena_half_width - margin, self.arena_half_width - margin, min(1.5, self.arena_height - margin)])
+        separation = 2.0 * self.safety_radius + self.proximity_margin + 0.1
+        starts = draw_separated(rng, self.n_drones, low, high, separation)
+        targets = draw_separated(rng, self.n_drones, low, high, separation)
+        if self.swap_probability > 0 and rng.random() < self.swap_probability:
+            targets = low + high - starts  # the starts mirrored through the centre of the box
+        return starts, targets
+
+    def reward_terms(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, Any]:
+        current = self.distance
+        return {
+            "progress": 10.0 * (previous_distance - current),
+            "target": (current < self.target_radius).astype(float),
+            "proximity": -self.proximity_penalty * self.proximity(events["pair_distance"]),
+            "collision": -self.collision_penalty * events["collided"],
+            "crash": -10.0 * events["crashed"],
+            "attitude": -0.1 * self.tilt() ** 2,
+        }
+
+    def proximity(self, pair_distance: np.ndarray) -> np.ndarray:
+        """(E, N) per drone, the sum over the other alive drones of their depth in its proximity zone, each in [0, 1]."""
+        if self.proximity_penalty == 0 or self.n_drones == 1:
+            return np.zeros((self.n_envs, self.n_drones))
+        if self.proximity_horizon > 0:
+            pair_distance = self.closest_approach()
+        pair_depth = np.clip(1.0 - (pair_distance - 2.0 * self.safety_radius) / self.proximity_margin, 0.0, 1.0)
+        return self.per_drone(pair_depth * self.pair_alive())
+
+    def closest_approach(self) -> np.ndarray:
+        """(E, P) per pair, the least distance within the next ``proximity_horizon`` s if both kept their velocities."""
+        rows, cols = self.pair_rows, self.pair_cols
+        offset = self.positions[:, cols] - self.positions[:, rows]
+        closing = self.velocities[:, cols] - self.velocities[:, rows]
+        speed_squared = (closing**2).sum(axis=-1)
+        when = -(offset * closing).sum(axis=-1) / np.where(speed_squared > 0, speed_squared, 1.0)
+        when = np.clip(when, 0.0, self.proximity_horizon)[..., None]
+        return np.sqrt(((offset + closing * when) ** 2).sum(axis=-1))  # when = 0: the current distance
+
+    def observation(self) -> np.ndarray:
+        """(E, N, 15 + 6 k): the own state and the relative positions and velocities of the k nearest drones."""
+        own = super().observation()
+        k = self.observe_neighbors
+        if k == 0:
+            return own
+        E, n, pos, vel, alive = self.n_envs, self.n_drones, self.positions, self.velocities, self.alive
+        distance = np.sqrt(((pos[:, :, None] - pos[:, None]) ** 2).sum(axis=-1))
+        distance[np.broadcast_to(np.eye(n, dtype=bool), (E, n, n)) | ~alive[:, None, :]] = np.inf
+        if k > n:  # slots beyond the other n - 1 drones read as absent
+            distance = np.concatenate([distance, np.full((E, n, k - n), np.inf)], axis=2)
+        nearest = np.argsort(distance, axis=2, kind="stable")[:, :, :k]
+        present = np.isfinite(np.take_along_axis(distance, nearest, axis=2))[..., None]
+        nearest = np.minimum(nearest, n - 1)  # padding columns: any index, masked by ``present``
+        envs = np.arange(E)[:, None, None]
+        relative_position = np.where(present, pos[envs, nearest] - pos[:, :, None], NEIGHBOR_RANGE)  # absent: far away
+        relative_velocity = np.where(present, vel[envs, nearest] - vel[:, :, None], 0.0)
+        neighbors = np.concatenate([relative_position / NEIGHBOR_RANGE, relative_velocity / NEIGHBOR_SPEED], axis=3).reshape(E, n, 6 * k)
+        neighbors[~alive] = 0.0
+        return np.concatenate([own, np.clip(neighbors, -1.0, 1.0)], axis=2)
+
+    def scripted_actions(self) -> np.ndarray:
+        """(E, N 3) the actions :class:`PotentialFieldPolicy` (default settings) takes in every env."""
+        if self.action_model != "direction":
+            raise ValueError(f"the scripted fleet flies direction commands: it needs action_model='direction', got {self.action_model!r}")
+        return potential_field_actions(self.positions, self.targets, self.alive).reshape(self.n_envs, -1)
 
 
 class MultiQuadNavEnv(QuadFleetEnv):
@@ -89,104 +183,35 @@ class MultiQuadNavEnv(QuadFleetEnv):
     * v0: initial version
     """
 
-    def __init__(self, *args: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0,
-                 proximity_horizon: float = 0.0, collision_penalty: float = 10.0, observe_neighbors: int = 0,
-                 swap_probability: float = 0.0, **kwargs: Any):
-        super().__init__(*args, **kwargs)
-        if isinstance(observe_neighbors, (bool, np.bool_)) or not isinstance(observe_neighbors, (int, np.integer)) or observe_neighbors < 0:
-            raise ValueError(f"observe_neighbors must be an integer >= 0, got {observe_neighbors!r}")
-        self.observe_neighbors = int(observe_neighbors)
-        per_drone = OBS_PER_DRONE + 6 * self.observe_neighbors
-        self.observation_space = spaces.Box(-1.0, 1.0, (self.n_drones * per_drone,), dtype=np.float32)
-        for name, value in (("proximity_margin", proximity_margin), ("proximity_penalty", proximity_penalty),
-                            ("proximity_horizon", proximity_horizon), ("collision_penalty", collision_penalty)):
-            if not np.isfinite(value) or value < 0:
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if not 0.0 <= swap_probability <= 1.0:
-            raise ValueError(f"swap_probability must be a probability in [0, 1], got {swap_probability!r}")
-        self.swap_probability = float(swap_probability)
-        if proximity_penalty > 0 and proximity_margin == 0:
-            raise ValueError("proximity_margin must be > 0 when proximity_penalty > 0 (the width of the proximity zone, m)")
-        self.proximity_margin, self.proximity_penalty = float(proximity_margin), float(proximity_penalty)
-        self.proximity_horizon = float(proximity_horizon)
-        self.collision_penalty = float(collision_penalty)
-        self._scripted_policy: "PotentialFieldPolicy | None" = None
-        self._ezpickle_kwargs.update(proximity_margin=proximity_margin, proximity_penalty=proximity_penalty,
-                                     proximity_horizon=proximity_horizon, collision_penalty=collision_penalty,
-                                     observe_neighbors=observe_neighbors, swap_probability=swap_probability)
+    task_class = NavigationTask
 
     def scripted_action(self) -> np.ndarray:
         """
         The action :class:`PotentialFieldPolicy` (default settings) takes in the current state: the expert of
         :class:`~sb3_multicritic.common.callbacks.BehaviorCloningCallback`, reachable through ``VecEnv.env_method``.
         """
-        if self._scripted_policy is None:
-            self._scripted_policy = PotentialFieldPolicy(self)
-        return self._scripted_policy.predict(None)[0]
+        return self.task.scripted_actions()[0].astype(np.float32)
 
-    def _draw_starts_and_targets(self) -> tuple[np.ndarray, np.ndarray]:
-        margin = 0.3
-        low = np.array([-self.arena_half_width + margin, -self.arena_half_width + margin, 0.5])
-        high = np.array([self.arena_half_width - margin, self.arena_half_width - margin, min(1.5, self.arena_height - margin)])
-        separation = 2.0 * self.safety_radius + self.proximity_margin + 0.1
-        starts = draw_separated(self.np_random, self.n_drones, low, high, separation)
-        targets = draw_separated(self.np_random, self.n_drones, low, high, separation)
-        if self.swap_probability > 0 and self.np_random.random() < self.swap_probability:
-            targets = low + high - starts  # the starts mirrored through the centre of the box
-        return starts, targets
 
-    def _reward_terms(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, Any]:
-        current = self._distance
-        return {
-            "progress": 10.0 * (previous_distance - current),
-            "target": (current < self.target_radius).astype(float),
-            "proximity": -self.proximity_penalty * self._proximity(events["pair_distance"]),
-            "collision": -self.collision_penalty * events["collided"],
-            "crash": -10.0 * events["crashed"],
-            "attitude": -0.1 * self._tilt() ** 2,
-        }
+def potential_field_actions(positions: np.ndarray, targets: np.ndarray, alive: np.ndarray, gain: float = 3.0,
+                            radius: float = 0.8, slow_radius: float = 1.0 / 3.0) -> np.ndarray:
+    """
+    The direction commands of :class:`PotentialFieldPolicy` for arrays of envs.
 
-    def _proximity(self, pair_distance: np.ndarray) -> np.ndarray:
-        """Per drone, the sum over the other alive drones of their depth in its proximity zone, each in [0, 1]."""
-        n = self.n_drones
-        if self.proximity_penalty == 0 or n == 1:
-            return np.zeros(n)
-        rows, cols = self._pair_rows, self._pair_cols
-        if self.proximity_horizon > 0:
-            pair_distance = self._closest_approach()
-        pair_depth = np.clip(1.0 - (pair_distance - 2.0 * self.safety_radius) / self.proximity_margin, 0.0, 1.0)
-        pair_depth *= self.alive[rows] & self.alive[cols]
-        return np.bincount(rows, pair_depth, n) + np.bincount(cols, pair_depth, n)
-
-    def _closest_approach(self) -> np.ndarray:
-        """Per pair, the least distance within the next ``proximity_horizon`` s if both drones kept their velocities."""
-        rows, cols = self._pair_rows, self._pair_cols
-        offset = self.positions[cols] - self.positions[rows]
-        closing = self.velocities[cols] - self.velocities[rows]
-        speed_squared = (closing**2).sum(axis=1)
-        when = -(offset * closing).sum(axis=1) / np.where(speed_squared > 0, speed_squared, 1.0)
-        when = np.clip(when, 0.0, self.proximity_horizon)[:, None]
-        return np.sqrt(((offset + closing * when) ** 2).sum(axis=1))  # when = 0: the current distance
-
-    def _observation(self) -> np.ndarray:
-        own = super()._observation()
-        k = self.observe_neighbors
-        if k == 0:
-            return own
-        n, pos, vel = self.n_drones, self.positions, self.velocities
-        distance = np.sqrt(((pos[:, None] - pos[None]) ** 2).sum(axis=-1))
-        distance[np.eye(n, dtype=bool) | ~self.alive[None, :]] = np.inf
-        if k > n:  # slots beyond the other n - 1 drones read as absent
-            distance = np.concatenate([distance, np.full((n, k - n), np.inf)], axis=1)
-        nearest = np.argsort(distance, axis=1, kind="stable")[:, :k]
-        present = np.isfinite(np.take_along_axis(distance, nearest, axis=1))[..., None]
-        nearest = np.minimum(nearest, n - 1)  # padding columns: any index, masked by ``present``
-        relative_position = np.where(present, pos[nearest] - pos[:, None], NEIGHBOR_RANGE)  # absent: far away
-        relative_velocity = np.where(present, vel[nearest] - vel[:, None], 0.0)
-        neighbors = np.concatenate([relative_position / NEIGHBOR_RANGE, relative_velocity / NEIGHBOR_SPEED], axis=2).reshape(n, 6 * k)
-        neighbors[~self.alive] = 0.0
-        neighbors = np.clip(neighbors, -1.0, 1.0).astype(np.float32)
-        return np.concatenate([own.reshape(n, OBS_PER_DRONE), neighbors], axis=1).reshape(-1)
+    :param positions: (E, N, 3)
+    :param targets: (E, N, 3)
+    :param alive: (E, N)
+    :return: (E, N, 3) float32 commands in [-1, 1]
+    """
+    to_target = targets - positions
+    distance = np.linalg.norm(to_target, axis=-1, keepdims=True)
+    command = to_target / np.maximum(distance, 1e-9) * np.minimum(1.0, distance / slow_radius)
+    separation = positions[:, :, None] - positions[:, None]  # (e, i, j): from drone j to drone i
+    gap = np.linalg.norm(separation, axis=-1)
+    near = (gap < radius) & alive[:, None, :] & ~np.eye(positions.shape[1], dtype=bool)
+    push = np.where(near, gain * (1.0 - gap / radius) / np.maximum(gap, 1e-9), 0.0)
+    command = command + (push[..., None] * separation).sum(axis=2)
+    return np.clip(command, -1.0, 1.0).astype(np.float32)
 
 
 class PotentialFieldPolicy:
@@ -210,13 +235,5 @@ class PotentialFieldPolicy:
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, None]:
         env = self.env
-        pos, alive = env.positions, env.alive
-        to_target = env.targets - pos
-        distance = np.linalg.norm(to_target, axis=1, keepdims=True)
-        command = to_target / np.maximum(distance, 1e-9) * np.minimum(1.0, distance / self.slow_radius)
-        separation = pos[:, None] - pos[None]  # (i, j): from drone j to drone i
-        gap = np.linalg.norm(separation, axis=-1)
-        near = (gap < self.radius) & alive[None, :] & ~np.eye(len(pos), dtype=bool)
-        push = np.where(near, self.gain * (1.0 - gap / self.radius) / np.maximum(gap, 1e-9), 0.0)
-        command = command + (push[..., None] * separation).sum(axis=1)
-        return np.clip(command, -1.0, 1.0).astype(np.float32).reshape(env.action_space.shape), None
+        command = potential_field_actions(env.positions[None], env.targets[None], env.alive[None], self.gain, self.radius, self.slow_radius)
+        return command.reshape(env.action_space.shape), None

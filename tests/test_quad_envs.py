@@ -142,9 +142,9 @@ def test_yaw_command_turns_the_right_way(sign):
     env.reset(seed=0, options=dict(starts=[[0.0, 0.0, 1.0]]))
     delta = 0.05 * sign * np.array([-1.0, 1.0, -1.0, 1.0])
     _fly(env, env.model.hover_command + delta, 10)
-    yaw_rate = env._state[0, 12]
+    yaw_rate = env.task.state[0, 0, 12]
     assert sign * yaw_rate > 0.5
-    np.testing.assert_allclose(env._state[0, 10:12], 0.0, atol=1e-6)  # no roll or pitch
+    np.testing.assert_allclose(env.task.state[0, 0, 10:12], 0.0, atol=1e-6)  # no roll or pitch
     assert abs(env.positions[0, 2] - 1.0) < 0.01
 
 
@@ -189,9 +189,9 @@ def test_unit_command_reaches_speed_within_one_second_without_flipping(axis, sig
     tilts, speeds = [], []
     for _ in range(45):  # 1.5 s
         env.step(command.astype(np.float32))
-        tilts.append(env._tilt()[0])
+        tilts.append(env.task.tilt()[0, 0])
         speeds.append(sign * env.velocities[0, axis])
-    assert max(speeds[:30]) >= 0.95 * env._controller.max_speed  # within 1 s
+    assert max(speeds[:30]) >= 0.95 * env.task.controller.max_speed  # within 1 s
     assert np.all(np.abs(np.array(speeds[30:]) - 1.0) < 0.05)  # and stays there
     assert max(tilts) < np.radians(45.0)
 

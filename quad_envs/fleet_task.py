@@ -1,0 +1,358 @@
+"""
+The task logic of the quadcopter fleets, once, over arrays with an env axis: action models, wind, observations,
+collisions, crashes, alive masks and joining, reward terms and info. The physics is a backend's: Bullet for one
+env (:class:`quad_envs.bullet.BulletPhysics`), the compiled batch for many
+(:class:`quad_envs.batched_physics.BatchedPhysics`); the task is the same whichever steps it.
+"""
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from quad_envs.controllers import VelocityController
+from quad_envs.model import QuadrotorModel
+from quad_envs.wind import WIND_MODES, WindModel
+
+ACTION_MODELS = ("motor", "direction")
+COLLISION_MODES = ("end", "remove")
+COLLISION_MODELS = ("sphere", "bullet", "both")
+OBS_PER_DRONE = 15
+#: The state row of a drone that does not fly (removed or not yet joined): at the origin, level, at rest.
+PARKED_ROW = np.array([0.0] * 6 + [1.0] + [0.0] * 6)
+
+
+def check_choice(name: str, value: Any, allowed: tuple) -> None:
+    """:raises ValueError: naming ``name`` and the allowed values when ``value`` is not one of them"""
+    if value not in allowed:
+        raise ValueError(f"Unknown {name} {value!r}: expected one of {allowed}")
+
+
+def euler_angles(quat: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw (rad) of xyzw quaternions (..., 4) -> (..., 3)."""
+    x, y, z, w = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    return np.stack([
+        np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+        np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)),
+        np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+    ], axis=-1)
+
+
+class FleetTask:
+    """
+    ``n_envs`` fleets of ``n_drones`` quadrotors: the settings of the fleet envs and their logic over arrays of
+    shape (E, N, ...). Subclasses draw starts and targets (:meth:`draw_starts_and_targets`), give the per-drone
+    reward terms (:meth:`reward_terms`) and may extend the observation (:meth:`observation`). See
+    :class:`quad_envs.MultiQuadNavEnv` for the arguments.
+
+    :param n_envs: number of envs (1 for the Bullet env)
+    :param physics: the backend that moves the drones, with ``place(e, i, position)``, ``park(e, i)``,
+        ``advance_motor``, ``advance_direction`` and ``contact_pairs(e)`` (see :class:`quad_envs.bullet.BulletPhysics`)
+    """
+
+    model = QuadrotorModel()
+    target_radius = 0.15  # m: a drone closer than this to its target is at its target
+
+    def __init__(
+        self,
+        n_envs: int,
+        physics: Any,
+        n_drones: int = 4,
+        action_model: str = "direction",
+        physics_hz: int = 240,
+        control_hz: int = 30,
+        episode_seconds: float = 8.0,
+        wind: str = "none",
+        wind_strength: float = 0.5,
+        drag_coefficient: float = 0.03,
+        collision_mode: str = "end",
+        collision_model: str = "both",
+        safety_radius: float = 0.1,
+        join_steps: list[int] | None = None,
+        arena_half_width: float | None = None,
+        arena_height: float = 3.0,
+        max_speed: float = 1.0,
+    ):
+        self.validate(n_drones=n_drones, action_model=action_model, physics_hz=physics_hz, control_hz=control_hz,
+                      episode_seconds=episode_seconds, wind=wind, drag_coefficient=drag_coefficient,
+                      collision_mode=collision_mode, collision_model=collision_model, safety_radius=safety_radius,
+                      arena_height=arena_height, max_speed=max_speed)
+        n = self.n_drones = int(n_drones)
+        self.n_envs = int(n_envs)
+        self.physics = physics
+        self.action_model = action_model
+        self.physics_hz, self.control_hz = int(physics_hz), int(control_hz)
+        self.substeps = self.physics_hz // self.control_hz
+        self.max_episode_steps = max(1, int(round(episode_seconds * self.control_hz)))
+        self.drag_coefficient = float(drag_coefficient)
+        self.collision_mode, self.collision_model = collision_mode, collision_model
+        self.safety_radius = float(safety_radius)
+        self.arena_half_width = float(1.0 + 0.25 * np.sqrt(n) if arena_half_width is None else arena_half_width)
+        self.arena_height = float(arena_height)
+        self.join_steps = np.zeros(n, dtype=int) if join_steps is None else np.asarray(join_steps, dtype=int)
+        if self.join_steps.shape != (n,) or np.any(self.join_steps < 0):
+            raise ValueError(f"join_steps must give {n} step numbers >= 0 (0: present from the start), got {join_steps!r}")
+
+        self.action_dim = 4 if action_model == "motor" else 3
+        self.action_space = spaces.Box(-1.0, 1.0, (n * self.action_dim,), dtype=np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, (n * OBS_PER_DRONE,), dtype=np.float32)
+        self.reward_space = spaces.Box(-np.inf, np.inf, (n,), dtype=np.float32)
+
+        E = self.n_envs
+        self.controller = VelocityController(self.model, E * n, max_speed=max_speed)
+        self.wind = WindModel(wind, wind_strength, n, E)
+        self._inverse_obs_scale = 1.0 / np.concatenate([
+            [self.arena_half_width] * 2 + [self.arena_height], [3.0] * 3, [np.pi] * 3, [10.0] * 3,
+            [2.0 * self.arena_half_width] * 2 + [self.arena_height],
+        ])
+        self.pair_rows, self.pair_cols = np.triu_indices(n, k=1)
+        # (P, N): +1 at both drones of each pair, so that (E, P) @ incidence sums a pair quantity per drone.
+        self._incidence = np.zeros((len(self.pair_rows), n))
+        self._incidence[np.arange(len(self.pair_rows)), self.pair_rows] = 1.0
+        self._incidence[np.arange(len(self.pair_rows)), self.pair_cols] = 1.0
+        self.state = np.tile(PARKED_ROW, (E, n, 1))  # per drone: position, xyzw quaternion, velocity, angular velocity
+        self.alive = np.zeros((E, n), dtype=bool)
+        self.targets = np.zeros((E, n, 3))
+        self.starts = np.zeros((E, n, 3))
+        self.rotor_thrust = np.zeros((E, n, 4))
+        self.steps = np.zeros(E, dtype=int)
+        self.distance = np.zeros((E, n))
+
+    @staticmethod
+    def validate(n_drones, action_model, physics_hz, control_hz, episode_seconds, wind, drag_coefficient,
+                 collision_mode, collision_model, safety_radius, arena_height, max_speed) -> None:
+        """:raises ValueError: naming the first setting that is impossible and what it must be"""
+        check_choice("action_model", action_model, ACTION_MODELS)
+        check_choice("wind", wind, WIND_MODES)
+        check_choice("collision_mode", collision_mode, COLLISION_MODES)
+        check_choice("collision_model", collision_model, COLLISION_MODELS)
+        if not isinstance(n_drones, (int, np.integer)) or isinstance(n_drones, bool) or n_drones < 1:
+            raise ValueError(f"n_drones must be a positive integer, got {n_drones!r}")
+        for name, rate in (("physics_hz", physics_hz), ("control_hz", control_hz)):
+            if not isinstance(rate, (int, np.integer)) or rate < 1:
+                raise ValueError(f"{name} must be a positive integer, got {rate!r}")
+        if physics_hz % control_hz != 0:
+            raise ValueError(
+                f"physics_hz={physics_hz} must be a multiple of control_hz={control_hz} (e.g. 240 and 30, 48 or 240)"
+            )
+        for name, value in (("episode_seconds", episode_seconds), ("safety_radius", safety_radius), ("max_speed", max_speed),
+                            ("arena_height", arena_height)):
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if not np.isfinite(drag_coefficient) or drag_coefficient < 0:
+            raise ValueError(f"drag_coefficient must be a finite number >= 0, got {drag_coefficient!r}")
+
+    # ------------------------------------------------------------------ task hooks
+
+    def draw_starts_and_targets(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Start and target positions of every drone of one env for a new episode, (N, 3) each."""
+        raise NotImplementedError
+
+    def reward_terms(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """
+        Per-drone reward terms of one step, each of shape (E, N); they are summed per drone.
+
+        :param previous_distance: (E, N) distances to the targets before the step (``self.distance``: after)
+        :param events: ``collided`` and ``crashed``, (E, N) booleans; ``pair_distance``, (E, P) the distances of the
+            pairs ``(self.pair_rows, self.pair_cols)``
+        """
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(E, N, 3) drone positions (zeros for drones not alive)."""
+        return self.state[..., 0:3]
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """(E, N, 3) world-frame drone velocities."""
+        return self.state[..., 7:10]
+
+    @property
+    def quaternions(self) -> np.ndarray:
+        """(E, N, 4) xyzw drone orientations."""
+        return self.state[..., 3:7]
+
+    def cos_tilt(self) -> np.ndarray:
+        """(E, N) cosine of the angle between body z and world z."""
+        return 1.0 - 2.0 * (self.state[..., 3:5] ** 2).sum(axis=-1)
+
+    def tilt(self) -> np.ndarray:
+        """(E, N) angle between body z and world z, rad."""
+        return np.arccos(np.clip(self.cos_tilt(), -1.0, 1.0))
+
+    def target_distance(self) -> np.ndarray:
+        return np.sqrt(((self.targets - self.positions) ** 2).sum(axis=-1))
+
+    def pair_distances(self) -> np.ndarray:
+        """(E, P) distance between the drones of each pair ``(self.pair_rows[p], self.pair_cols[p])``, m."""
+        pos = self.positions
+        return np.sqrt(((pos[:, self.pair_rows] - pos[:, self.pair_cols]) ** 2).sum(axis=-1))
+
+    def pair_alive(self) -> np.ndarray:
+        """(E, P) whether both drones of each pair fly."""
+        return self.alive[:, self.pair_rows] & self.alive[:, self.pair_cols]
+
+    def per_drone(self, pair_values: np.ndarray) -> np.ndarray:
+        """(E, N) the sum over the pairs each drone is in of a pair quantity (E, P)."""
+        return pair_values @ self._incidence
+
+    def observation(self) -> np.ndarray:
+        """(E, N, 15) per drone position, velocity, roll/pitch/yaw, angular rate, vector to target, scaled, clipped."""
+        state = self.state
+        obs = np.concatenate([state[..., 0:3], state[..., 7:10], euler_angles(state[..., 3:7]), state[..., 10:13],
+                              self.targets - state[..., 0:3]], axis=-1)
+        obs *= self._inverse_obs_scale
+        obs[~self.alive] = 0.0
+        return np.clip(obs, -1.0, 1.0, out=obs)
+
+    def flat_observation(self) -> np.ndarray:
+        """(E, observation size) float32: :meth:`observation` with each env's drones concatenated."""
+        return self.observation().astype(np.float32).reshape(self.n_envs, -1)
+
+    # ------------------------------------------------------------------ episodes
+
+    def _place(self, e: int, i: int, position: np.ndarray | None) -> None:
+        """Drone i of env e at rest and level at ``position``, or parked (None)."""
+        self.state[e, i] = PARKED_ROW
+        if position is None:
+            self.physics.park(e, i)
+        else:
+            self.state[e, i, 0:3] = position
+            self.physics.place(e, i, position)
+
+    def reset(self, envs: Sequence[int], rngs: Sequence[np.random.Generator], options: dict[str, Any] | None = None) -> None:
+        """
+        Start an episode in the envs ``envs``: new starts and targets (``options["starts"]`` / ``options["targets"]``,
+        arrays of shape (N, 3) for every env or (E, N, 3), replace the drawn ones), the drones at rest and level at
+        their starts, a new wind.
+
+        :param rngs: the generator of each env in ``envs``
+        """
+        n = self.n_drones
+        given = {}
+        for key in ("starts", "targets"):
+            if options is not None and options.get(key) is not None:
+                value = np.asarray(options[key], dtype=float)
+                if value.shape not in ((n, 3), (self.n_envs, n, 3)) or not np.all(np.isfinite(value)):
+                    shapes = f"({n}, 3)" + (f" or ({self.n_envs}, {n}, 3)" if self.n_envs > 1 else "")
+                    raise ValueError(f"options[{key!r}] must be {n} finite positions of shape {shapes}, got {value.shape}")
+                given[key] = np.broadcast_to(value, (self.n_envs, n, 3))
+        for e, rng in zip(envs, rngs):
+            self.starts[e], self.targets[e] = self.draw_starts_and_targets(rng)
+            for key, value in given.items():
+                getattr(self, key)[e] = value[e]
+            self.alive[e] = self.join_steps == 0
+            for i in range(n):
+                self._place(e, i, self.starts[e, i] if self.alive[e, i] else None)
+        envs = np.asarray(envs, dtype=int)
+        self.steps[envs] = 0
+        self.wind.reset(envs, rngs)
+        mask = np.zeros((self.n_envs, n), dtype=bool)
+        mask[envs] = True
+        self.controller.reset(self.positions.reshape(-1, 3), mask.reshape(-1))
+        self.distance[envs] = self.target_distance()[envs]
+        self.rotor_thrust[envs] = 0.0
+
+    def reset_info(self) -> dict[str, Any]:
+        """The info of a reset: as a step's with zero rewards and no events."""
+        none = np.zeros((self.n_envs, self.n_drones), dtype=bool)
+        return self.info(np.zeros((self.n_envs, self.n_drones), dtype=np.float32), {}, none, none, np.zeros((self.n_envs, len(self.pair_rows)), dtype=bool))
+
+    def step(self, action: np.ndarray, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """
+        One control step of every env.
+
+        :param action: (E, N d) joint actions
+        :param rngs: one generator per env (the wind's draws)
+        :return: reward vectors (E, N) float32, terminated (E,), truncated (E,) and the info arrays
+        """
+        E, n = self.n_envs, self.n_drones
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (E, *self.action_space.shape):
+            raise ValueError(f"action has shape {action.shape[1:] if E == 1 else action.shape}, expected "
+                             f"{self.action_space.shape if E == 1 else (E, *self.action_space.shape)}")
+        if not np.isfinite(action).all():
+            raise ValueError(f"action contains NaN or inf: {action.tolist() if action.size <= 64 else 'at ' + str(np.argwhere(~np.isfinite(action))[0])}")
+        commands = np.clip(action, -1.0, 1.0).reshape(E, n, self.action_dim)
+        previous_distance = self.distance
+        was_alive = self.alive.copy()
+
+        wind = self.wind.step(1.0 / self.control_hz, rngs)
+        if self.action_model == "motor":
+            self.rotor_thrust = self.model.rotor_thrust(commands)
+            self.physics.advance_motor(self.state, self.alive, self.rotor_thrust, wind, self.substeps)
+        else:
+            self.controller.plan(commands.reshape(-1, 3), 1.0 / self.control_hz, self.positions.reshape(-1, 3),
+                                 self.velocities.reshape(-1, 3))
+            self.rotor_thrust = self.physics.advance_direction(self.state, self.alive, self.controller, wind, self.substeps)
+        self.steps += 1
+        self.distance = self.target_distance()
+
+        pair_distance = self.pair_distances()
+        pair_collided = self.collisions(pair_distance)
+        collided = (self.per_drone(pair_collided) > 0) & self.alive
+        crashed = self.crashes()
+        terms = self.reward_terms(previous_distance, dict(collided=collided, crashed=crashed, pair_distance=pair_distance))
+        if not was_alive.all():
+            terms = {name: np.where(was_alive, value, 0.0) for name, value in terms.items()}
+        rewards = sum(terms.values(), np.zeros((E, n))).astype(np.float32)
+
+        if self.collision_mode == "end":
+            terminated = (collided | crashed).any(axis=1)
+        else:
+            for e, i in np.argwhere(collided | crashed):
+                self.alive[e, i] = False
+                self._place(e, i, None)
+            terminated = ~self.alive.any(axis=1) & ~(self.join_steps[None, :] > self.steps[:, None]).any(axis=1)
+        joining = (self.join_steps[None, :] == self.steps[:, None]) & ~terminated[:, None]
+        if joining.any():
+            for e, i in np.argwhere(joining):
+                self.alive[e, i] = True
+                self._place(e, i, self.starts[e, i])
+            self.distance = self.target_distance()
+            self.controller.reset(self.positions.reshape(-1, 3), joining.reshape(-1))
+        truncated = self.steps >= self.max_episode_steps
+        info = self.info(rewards, terms, collided, crashed, pair_collided)
+        info["is_success"] = (info["at_target"] | ~self.alive).all(axis=1) & ~collided.any(axis=1) & self.alive.any(axis=1)
+        return rewards, terminated, truncated, info
+
+    def collisions(self, pair_distance: np.ndarray) -> np.ndarray:
+        """(E, P) the pairs that collided this step: the sphere model and/or the backend's contacts."""
+        collided = np.zeros(pair_distance.shape, dtype=bool)
+        if self.collision_model in ("sphere", "both"):
+            collided |= pair_distance < 2.0 * self.safety_radius
+        if self.collision_model in ("bullet", "both"):
+            index = {pair: p for p, pair in enumerate(zip(self.pair_rows.tolist(), self.pair_cols.tolist()))}
+            for e in range(self.n_envs):
+                for pair in self.physics.contact_pairs(e):
+                    collided[e, index[pair]] = True
+        return collided & self.pair_alive()
+
+    def crashes(self) -> np.ndarray:
+        """(E, N) drones on the ground, out of the arena, flipped or with a non-finite state."""
+        pos = self.positions
+        inside = (np.abs(pos[..., :2]).max(axis=-1) <= self.arena_half_width) & (pos[..., 2] <= self.arena_height)
+        flying = (pos[..., 2] >= self.model.collision_radius + 0.02) & (self.cos_tilt() >= 0.0)
+        return self.alive & ~(inside & flying & np.isfinite(self.state).all(axis=-1))
+
+    def info(self, rewards, terms, collided, crashed, pair_collided) -> dict[str, Any]:
+        """The step's info as arrays with an env axis (E, N, ...)."""
+        info = {
+            "reward_vector": np.asarray(rewards, dtype=np.float32),
+            "alive": self.alive.copy(),
+            "collided": np.asarray(collided, dtype=bool),
+            "pair_collided": pair_collided,
+            "crashed": np.asarray(crashed, dtype=bool),
+            "distance_to_target": self.distance.copy(),
+            "at_target": self.alive & (self.distance < self.target_radius),
+            "positions": self.positions.copy(),
+            "rotor_rpm": self.model.rpm(self.rotor_thrust),
+            "wind": self.wind.velocity.copy(),
+        }
+        for name, value in terms.items():
+            info[f"reward_{name}"] = value
+        return info
