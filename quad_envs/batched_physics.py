@@ -23,60 +23,56 @@ from quad_envs.model import QuadrotorModel
 _QUARTER_PI = 0.25 * math.pi  # Bullet's ANGULAR_MOTION_THRESHOLD
 
 
-@nb.njit(cache=True)
-def _rotation(s: np.ndarray, r: np.ndarray) -> None:
-    """Body-to-world rotation of the xyzw quaternion ``s[3:7]`` into the (3, 3) ``r``."""
-    x, y, z, w = s[3], s[4], s[5], s[6]
-    r[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    r[0, 1] = 2.0 * (x * y - w * z)
-    r[0, 2] = 2.0 * (x * z + w * y)
-    r[1, 0] = 2.0 * (x * y + w * z)
-    r[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    r[1, 2] = 2.0 * (y * z - w * x)
-    r[2, 0] = 2.0 * (x * z - w * y)
-    r[2, 1] = 2.0 * (y * z + w * x)
-    r[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+_jit = nb.njit(cache=True, error_model="numpy")
+_inline = nb.njit(cache=True, error_model="numpy", inline="always")
 
 
-@nb.njit(cache=True)
-def _body_wrench(s, r, rotor, wind, drag, allocation, out):
-    """Body-frame force (rotor thrust plus airspeed drag) and torque of one drone: ``out[0:3]``, ``out[3:6]``."""
-    thrust = 0.0
-    for k in range(4):
-        thrust += allocation[0, k] * rotor[k]
-    for a in range(3):
-        torque = 0.0
-        for k in range(4):
-            torque += allocation[a + 1, k] * rotor[k]
-        out[3 + a] = torque
+@_inline
+def _rotation(x, y, z, w):
+    """Body-to-world rotation of the xyzw quaternion, row by row (9 values)."""
+    return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
+@_inline
+def _body_wrench(s, r, f0, f1, f2, f3, wind, drag, allocation):
+    """Body-frame force (rotor thrust plus airspeed drag) and torque of one drone from its rotor thrusts f0..f3."""
+    a = allocation
+    thrust = a[0, 0] * f0 + a[0, 1] * f1 + a[0, 2] * f2 + a[0, 3] * f3
+    tx = a[1, 0] * f0 + a[1, 1] * f1 + a[1, 2] * f2 + a[1, 3] * f3
+    ty = a[2, 0] * f0 + a[2, 1] * f1 + a[2, 2] * f2 + a[2, 3] * f3
+    tz = a[3, 0] * f0 + a[3, 1] * f1 + a[3, 2] * f2 + a[3, 3] * f3
     ax, ay, az = drag * (wind[0] - s[7]), drag * (wind[1] - s[8]), drag * (wind[2] - s[9])
-    for a in range(3):  # R^T (drag airspeed)
-        out[a] = r[0, a] * ax + r[1, a] * ay + r[2, a] * az
-    out[2] += thrust
+    fx = r[0] * ax + r[3] * ay + r[6] * az  # R^T (drag airspeed)
+    fy = r[1] * ax + r[4] * ay + r[7] * az
+    fz = r[2] * ax + r[5] * ay + r[8] * az + thrust
+    return fx, fy, fz, tx, ty, tz
 
 
-@nb.njit(cache=True)
-def _integrate(s, r, wrench, mass, inertia, gravity, dt):
+@_inline
+def _integrate(s, r, wrench, mass, ix, iy, iz, gravity, dt):
     """One Bullet step of one free body: ``s`` (13,) updated in place; ``r`` its rotation at the step's start."""
-    fx, fy, fz = wrench[0], wrench[1], wrench[2]
-    for a in range(3):
-        s[7 + a] += dt * (r[a, 0] * fx + r[a, 1] * fy + r[a, 2] * fz) / mass
-    s[9] -= dt * gravity
+    fx, fy, fz, tx, ty, tz = wrench
+    s[7] += dt * (r[0] * fx + r[1] * fy + r[2] * fz) / mass
+    s[8] += dt * (r[3] * fx + r[4] * fy + r[5] * fz) / mass
+    s[9] += dt * ((r[6] * fx + r[7] * fy + r[8] * fz) / mass - gravity)
     # Angular: in the body frame, w_b = R^T w; w += dt R I^-1 (tau_b - w_b x I w_b).
     wx, wy, wz = s[10], s[11], s[12]
-    bx = r[0, 0] * wx + r[1, 0] * wy + r[2, 0] * wz
-    by = r[0, 1] * wx + r[1, 1] * wy + r[2, 1] * wz
-    bz = r[0, 2] * wx + r[1, 2] * wy + r[2, 2] * wz
-    ix, iy, iz = inertia[0], inertia[1], inertia[2]
-    dx = dt * (wrench[3] - (by * iz * bz - bz * iy * by)) / ix
-    dy = dt * (wrench[4] - (bz * ix * bx - bx * iz * bz)) / iy
-    dz = dt * (wrench[5] - (bx * iy * by - by * ix * bx)) / iz
-    for a in range(3):
-        s[10 + a] += r[a, 0] * dx + r[a, 1] * dy + r[a, 2] * dz
-    for a in range(3):
-        s[a] += dt * s[7 + a]
+    bx = r[0] * wx + r[3] * wy + r[6] * wz
+    by = r[1] * wx + r[4] * wy + r[7] * wz
+    bz = r[2] * wx + r[5] * wy + r[8] * wz
+    dx = dt * (tx - (by * iz * bz - bz * iy * by)) / ix
+    dy = dt * (ty - (bz * ix * bx - bx * iz * bz)) / iy
+    dz = dt * (tz - (bx * iy * by - by * ix * bx)) / iz
+    wx += r[0] * dx + r[1] * dy + r[2] * dz
+    wy += r[3] * dx + r[4] * dy + r[5] * dz
+    wz += r[6] * dx + r[7] * dy + r[8] * dz
+    s[10], s[11], s[12] = wx, wy, wz
+    s[0] += dt * s[7]
+    s[1] += dt * s[8]
+    s[2] += dt * s[9]
     # Orientation: the exponential map of w dt, as btMultiBody's quaternion update.
-    wx, wy, wz = s[10], s[11], s[12]
     angle = math.sqrt(wx * wx + wy * wy + wz * wz)
     if angle * dt > _QUARTER_PI:
         angle = _QUARTER_PI / dt
@@ -94,7 +90,7 @@ def _integrate(s, r, wrench, mass, inertia, gravity, dt):
     s[3], s[4], s[5], s[6] = nx / norm, ny / norm, nz / norm, nw / norm
 
 
-@nb.njit(cache=True)
+@_jit
 def advance_motor(state, alive, rotor_thrust, wind, substeps, dt, mass, inertia, gravity, drag, allocation):
     """
     One control step of rotor commands for every alive drone: thrusts and drag held over the ``substeps``.
@@ -104,20 +100,21 @@ def advance_motor(state, alive, rotor_thrust, wind, substeps, dt, mass, inertia,
     :param rotor_thrust: (M, 4) rotor thrusts, N
     :param wind: (M, 3) wind velocity, m/s
     """
-    r = np.empty((3, 3))
-    wrench = np.empty(6)
+    ix, iy, iz = inertia[0], inertia[1], inertia[2]
+    wrenches = np.empty((state.shape[0], 6))
     for m in range(state.shape[0]):
-        if not alive[m]:
-            continue
-        s = state[m]
-        _rotation(s, r)
-        _body_wrench(s, r, rotor_thrust[m], wind[m], drag, allocation, wrench)
-        for _ in range(substeps):
-            _rotation(s, r)
-            _integrate(s, r, wrench, mass, inertia, gravity, dt)
+        s, f = state[m], rotor_thrust[m]
+        r = _rotation(s[3], s[4], s[5], s[6])
+        wrenches[m] = _body_wrench(s, r, f[0], f[1], f[2], f[3], wind[m], drag, allocation)
+    for _ in range(substeps):  # drones in the inner loop: their independent chains overlap in the pipeline
+        for m in range(state.shape[0]):
+            if alive[m]:
+                s, w = state[m], wrenches[m]
+                r = _rotation(s[3], s[4], s[5], s[6])
+                _integrate(s, r, (w[0], w[1], w[2], w[3], w[4], w[5]), mass, ix, iy, iz, gravity, dt)
 
 
-@nb.njit(cache=True)
+@_jit
 def advance_direction(state, alive, force, attitude, wind, substeps, dt, mass, inertia, gravity, drag, allocation,
                       mixer, torque_gains, max_thrust, rotor_thrust):
     """
@@ -130,31 +127,29 @@ def advance_direction(state, alive, force, attitude, wind, substeps, dt, mass, i
     :param torque_gains: (2, 3) attitude and rate gains times the inertia
     :param rotor_thrust: (M, 4) out: the last substep's rotor thrusts, N
     """
-    r = np.empty((3, 3))
-    wrench = np.empty(6)
-    command = np.empty(4)
-    for m in range(state.shape[0]):
-        if not alive[m]:
-            continue
-        s, a, f, rotor = state[m], attitude[m], force[m], rotor_thrust[m]
-        for _ in range(substeps):
-            _rotation(s, r)
-            command[0] = f[0] * r[0, 2] + f[1] * r[1, 2] + f[2] * r[2, 2]
-            for i in range(3):
-                # twice vee(R_d^T R - R^T R_d) / 2 and the body rates R^T w
-                i1, i2 = (i + 2) % 3, (i + 1) % 3  # rows (2, 0, 1), columns (1, 2, 0)
-                error = 0.0
-                for k in range(3):
-                    error += a[k, i1] * r[k, i2] - a[k, i2] * r[k, i1]
-                rate = r[0, i] * s[10] + r[1, i] * s[11] + r[2, i] * s[12]
-                command[1 + i] = torque_gains[0, i] * error + torque_gains[1, i] * rate
-            for k in range(4):
-                thrust = 0.0
-                for j in range(4):
-                    thrust += command[j] * mixer[j, k]
-                rotor[k] = min(max(thrust, 0.0), max_thrust)
-            _body_wrench(s, r, rotor, wind[m], drag, allocation, wrench)
-            _integrate(s, r, wrench, mass, inertia, gravity, dt)
+    ix, iy, iz = inertia[0], inertia[1], inertia[2]
+    g, x = torque_gains, mixer
+    for _ in range(substeps):  # drones in the inner loop: their independent chains overlap in the pipeline
+        for m in range(state.shape[0]):
+            if not alive[m]:
+                continue
+            s, d, f, rotor = state[m], attitude[m], force[m], rotor_thrust[m]
+            r = _rotation(s[3], s[4], s[5], s[6])
+            c0 = f[0] * r[2] + f[1] * r[5] + f[2] * r[8]
+            # twice vee(R_d^T R - R^T R_d) / 2 (rows 2, 0, 1 and columns 1, 2, 0 of R_d^T R) and the body rates R^T w
+            e0 = d[0, 2] * r[1] + d[1, 2] * r[4] + d[2, 2] * r[7] - (d[0, 1] * r[2] + d[1, 1] * r[5] + d[2, 1] * r[8])
+            e1 = d[0, 0] * r[2] + d[1, 0] * r[5] + d[2, 0] * r[8] - (d[0, 2] * r[0] + d[1, 2] * r[3] + d[2, 2] * r[6])
+            e2 = d[0, 1] * r[0] + d[1, 1] * r[3] + d[2, 1] * r[6] - (d[0, 0] * r[1] + d[1, 0] * r[4] + d[2, 0] * r[7])
+            c1 = g[0, 0] * e0 + g[1, 0] * (r[0] * s[10] + r[3] * s[11] + r[6] * s[12])
+            c2 = g[0, 1] * e1 + g[1, 1] * (r[1] * s[10] + r[4] * s[11] + r[7] * s[12])
+            c3 = g[0, 2] * e2 + g[1, 2] * (r[2] * s[10] + r[5] * s[11] + r[8] * s[12])
+            f0 = min(max(c0 * x[0, 0] + c1 * x[1, 0] + c2 * x[2, 0] + c3 * x[3, 0], 0.0), max_thrust)
+            f1 = min(max(c0 * x[0, 1] + c1 * x[1, 1] + c2 * x[2, 1] + c3 * x[3, 1], 0.0), max_thrust)
+            f2 = min(max(c0 * x[0, 2] + c1 * x[1, 2] + c2 * x[2, 2] + c3 * x[3, 2], 0.0), max_thrust)
+            f3 = min(max(c0 * x[0, 3] + c1 * x[1, 3] + c2 * x[2, 3] + c3 * x[3, 3], 0.0), max_thrust)
+            wrench = _body_wrench(s, r, f0, f1, f2, f3, wind[m], drag, allocation)
+            _integrate(s, r, wrench, mass, ix, iy, iz, gravity, dt)
+            rotor[0], rotor[1], rotor[2], rotor[3] = f0, f1, f2, f3
 
 
 class BatchedPhysics:
@@ -173,6 +168,15 @@ class BatchedPhysics:
         self.drag = float(drag_coefficient)
         self.inertia = np.asarray(model.inertia, dtype=float)
         self.allocation = np.ascontiguousarray(model.allocation)
+
+    def place(self, e: int, i: int, position: np.ndarray) -> None:
+        """Nothing to do: the state arrays are the bodies."""
+
+    def park(self, e: int, i: int) -> None:
+        """Nothing to do: a drone that is not alive is not integrated."""
+
+    def contact_pairs(self, e: int) -> set[tuple[int, int]]:
+        raise NotImplementedError("the batched physics has no contacts: collision_model='sphere' only")
 
     def advance_motor(self, state: np.ndarray, alive: np.ndarray, rotor_thrust: np.ndarray, wind: np.ndarray,
                       substeps: int) -> None:

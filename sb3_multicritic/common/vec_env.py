@@ -1,0 +1,159 @@
+"""Any Gymnasium ``VectorEnv`` as an SB3 ``VecEnv`` (SB3 has no such adapter)."""
+
+import time
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
+
+from sb3_multicritic.common.wrappers import episode_vector_info
+
+
+#: An SB3 VecEnv's spaces are one env's, a Gymnasium VectorEnv's the batch's.
+_SINGLE_SPACES = {"observation_space": "single_observation_space", "action_space": "single_action_space"}
+
+
+class GymnasiumVecEnv(VecEnv):
+    """
+    A Gymnasium ``VectorEnv`` (e.g. ``gymnasium.make_vec(env_id, num_envs, vectorization_mode="vector_entry_point")``)
+    as an SB3 ``VecEnv``, the way ``DummyVecEnv`` over ``Monitor``-wrapped envs presents its envs:
+
+    - same-step autoreset: the observation of an env whose episode ended is the next episode's first, the last one
+      is ``info["terminal_observation"]``, the info is the last step's (Gymnasium's ``final_info``), the new
+      episode's goes to ``reset_infos``, ``info["TimeLimit.truncated"]`` marks a time limit (an env in
+      Gymnasium's next-step autoreset mode is refused: its ``step`` after an end resets instead of stepping);
+    - one info dict per env, each array of the vector env's infos taken at that env's row (keys whose mask
+      ``_key`` is False for the env are left out); at an episode's end ``info["episode"]`` (Monitor's ``r``,
+      ``l``, ``t``) and, where the infos hold a ``reward_key`` vector, ``info["episode_vector"]``, its return;
+    - ``seed(s)`` seeds env i with ``s + i`` at the next reset; ``reset_infos`` are the reset's per-env infos;
+    - ``get_attr`` and ``env_method`` reach the vector env: a value (or a method's result) with one row per env is
+      taken at each env's row, anything else is the same for every env.
+
+    :param vector_env: the Gymnasium vector env
+    :param reward_key: info key of the reward vector, whose episode return goes to ``info["episode_vector"]``
+    """
+
+    def __init__(self, vector_env: gym.vector.VectorEnv, reward_key: str = "reward_vector"):
+        mode = vector_env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
+        if mode != AutoresetMode.SAME_STEP:
+            raise ValueError(
+                f"GymnasiumVecEnv needs a vector env in same-step autoreset mode (metadata['autoreset_mode'] = "
+                f"AutoresetMode.SAME_STEP), got {mode}: make it with gymnasium.make_vec(..., vector_kwargs="
+                "{'autoreset_mode': AutoresetMode.SAME_STEP}) or a vector entry point that resets in the same step"
+            )
+        self.vector_env = vector_env
+        self.reward_key = reward_key
+        super().__init__(vector_env.num_envs, vector_env.single_observation_space, vector_env.single_action_space)
+        self._actions: np.ndarray | None = None
+        self._episode_returns = np.zeros(self.num_envs)
+        self._episode_vectors: np.ndarray | None = None
+        self._episode_lengths = np.zeros(self.num_envs, dtype=int)
+        self._start_time = time.time()
+
+    def _split_infos(self, infos: dict[str, Any]) -> list[dict[str, Any]]:
+        """One info dict per env from the vector env's dict of arrays (Gymnasium's ``_key`` masks honoured)."""
+        n = self.num_envs
+        per_env: list[dict[str, Any]] = [{} for _ in range(n)]
+        for key, value in infos.items():
+            if key.startswith("_") or key in ("final_obs", "final_info"):
+                continue
+            mask = infos.get(f"_{key}")
+            if isinstance(value, dict):
+                rows = self._split_infos(value)
+            elif isinstance(value, np.ndarray) and value.ndim > 0 and len(value) == n:
+                rows = list(value)
+            else:
+                rows = [value] * n
+            for i in range(n) if mask is None else np.flatnonzero(mask):
+                per_env[i][key] = rows[i]
+        return per_env
+
+    def reset(self) -> VecEnvObs:
+        seeds = None if all(seed is None for seed in self._seeds) else [s if s is not None else np.random.randint(2**31) for s in self._seeds]
+        options = self._options[0] if self._options[0] else None
+        obs, infos = self.vector_env.reset(seed=seeds, options=options)
+        self.reset_infos = self._split_infos(infos)
+        self._reset_seeds()
+        self._reset_options()
+        self._episode_returns[:] = 0.0
+        self._episode_lengths[:] = 0
+        self._episode_vectors = None
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, terminated, truncated, infos = self.vector_env.step(self._actions)
+        dones = np.logical_or(terminated, truncated)
+        per_env = self._split_infos(infos)
+        if dones.any():  # the ended envs' rows are their next episode's reset; the step's are the final info
+            final = self._split_infos(infos.get("final_info", {}))
+            for i in np.flatnonzero(dones):
+                self.reset_infos[i], per_env[i] = per_env[i], final[i]
+        for i, info in enumerate(per_env):
+            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        self._episode_returns += rewards
+        self._episode_lengths += 1
+        if self.reward_key in per_env[0]:
+            vectors = np.array([info[self.reward_key] for info in per_env], dtype=np.float64).reshape(self.num_envs, -1)
+            if self._episode_vectors is None or self._episode_vectors.shape != vectors.shape:
+                self._episode_vectors = np.zeros_like(vectors)
+            self._episode_vectors += vectors
+        if dones.any():
+            final_obs = infos.get("final_obs")
+            elapsed = round(time.time() - self._start_time, 6)
+            for i in np.flatnonzero(dones):
+                info = per_env[i]
+                info["terminal_observation"] = final_obs[i] if final_obs is not None else None
+                info["episode"] = {"r": round(float(self._episode_returns[i]), 6), "l": int(self._episode_lengths[i]), "t": elapsed}
+                if self._episode_vectors is not None:
+                    info["episode_vector"] = episode_vector_info(self._episode_vectors[i], int(self._episode_lengths[i]))
+                    self._episode_vectors[i] = 0.0
+                self._episode_returns[i] = 0.0
+                self._episode_lengths[i] = 0
+        return obs, np.asarray(rewards, dtype=np.float32), dones, per_env
+
+    def close(self) -> None:
+        self.vector_env.close()
+
+    def _rows(self, value: Any, indices: Iterable[int]) -> list[Any]:
+        if isinstance(value, np.ndarray) and value.ndim > 0 and len(value) == self.num_envs:
+            return [value[i] for i in indices]
+        return [value for _ in indices]
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        attr_name = _SINGLE_SPACES.get(attr_name, attr_name)
+        return self._rows(getattr(self.vector_env, attr_name), self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        if list(self._get_indices(indices)) != list(range(self.num_envs)):
+            raise ValueError(f"set_attr({attr_name!r}) on some envs only: a vector env has one attribute for all its envs")
+        setattr(self.vector_env, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+        result = getattr(self.vector_env, method_name)(*method_args, **method_kwargs)
+        return self._rows(result, self._get_indices(indices))
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def has_attr(self, attr_name: str) -> bool:
+        try:
+            getattr(self.vector_env, attr_name)
+        except AttributeError:
+            return False
+        return True
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        raise NotImplementedError("GymnasiumVecEnv does not render: render a single env of the same id")
+
+    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int):
+            return [indices]
+        return indices

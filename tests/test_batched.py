@@ -1,0 +1,255 @@
+"""The batched backend: Bullet's integrator reproduced, the same task as the Bullet env, the VecEnv adapter's contract."""
+
+import gymnasium as gym
+import numpy as np
+import pybullet as p
+import pytest
+from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecNormalize
+
+from quad_envs import ACTION_MODELS, WIND_MODES, QuadrotorModel
+from quad_envs.batched_physics import BatchedPhysics
+from quad_envs.bullet import BulletFleet
+from quad_envs.fleet_task import PARKED_ROW
+from sb3_multicritic import MultiCriticPPO
+from sb3_multicritic.common.vec_env import GymnasiumVecEnv
+from sb3_multicritic.common.vec_env_checker import check_vec_env
+
+NAV = "quad_envs/MultiQuadNav-v0"
+MODEL = QuadrotorModel()
+
+
+def make_batched(env_id=NAV, num_envs=2, **kwargs):
+    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+
+
+def _actions(action_model, n_drones, rng):
+    if action_model == "motor":  # rotor commands near hover
+        return (MODEL.hover_command + rng.normal(0.0, 0.02, 4 * n_drones)).astype(np.float32)
+    return rng.uniform(-1.0, 1.0, 3 * n_drones).astype(np.float32)
+
+
+def _compare(steps, seed=3, **kwargs):
+    """Env 1 of a batch of 2 (seed s) against the Bullet env (seed s + 1), the same actions: largest differences."""
+    kwargs.setdefault("collision_model", "sphere")
+    bullet = gym.make(NAV, **kwargs).unwrapped
+    batched = make_batched(**kwargs)
+    obs_b, _ = bullet.reset(seed=seed + 1)
+    obs_v, _ = batched.reset(seed=seed)
+    np.testing.assert_array_equal(obs_b, obs_v[1])
+    rng = np.random.default_rng(0)
+    obs_error = reward_error = 0.0
+    for t in range(steps):
+        action = _actions(bullet.action_model, bullet.n_drones, rng)
+        obs_b, _, terminated, truncated, info_b = bullet.step(action)
+        obs_v, _, terminated_v, truncated_v, info_v = batched.step(np.stack([action, action]))
+        final_obs = info_v["final_obs"][1] if terminated_v[1] or truncated_v[1] else obs_v[1]
+        final = info_v["final_info"] if terminated_v[1] or truncated_v[1] else info_v
+        obs_error = max(obs_error, np.abs(obs_b - final_obs).max())
+        reward_error = max(reward_error, np.abs(info_b["reward_vector"] - final["reward_vector"][1]).max())
+        for key in ("collided", "crashed", "alive"):
+            np.testing.assert_array_equal(info_b[key], final[key][1], err_msg=f"{key} at step {t}")
+        assert (terminated, truncated) == (terminated_v[1], truncated_v[1]), f"episode end at step {t}"
+        if terminated or truncated:
+            break
+    bullet.close()
+    return obs_error, reward_error
+
+
+# ---------------------------------------------------------------------- the integrator
+
+
+def test_free_flight_integrates_as_bullet():
+    """A spinning, moving body under a body-frame torque: the batched integrator against Bullet itself."""
+    fleet = BulletFleet(1, MODEL, 240)
+    p.setGravity(0.0, 0.0, -MODEL.gravity, physicsClientId=fleet.client)
+    fleet.place(0, np.array([0.0, 0.0, 10.0]))  # far from the ground: no contact
+    p.resetBaseVelocity(fleet.bodies[0], (0.3, -0.2, 0.1), (1.0, -0.5, 2.0), physicsClientId=fleet.client)
+    state = np.tile(PARKED_ROW, (1, 1, 1))
+    state[0, 0, :3], state[0, 0, 7:10], state[0, 0, 10:13] = [0.0, 0.0, 10.0], [0.3, -0.2, 0.1], [1.0, -0.5, 2.0]
+    rotor = np.array([[[0.05, 0.07, 0.06, 0.065]]])  # unequal rotors: a torque about every axis
+    physics = BatchedPhysics(MODEL, 240, drag_coefficient=0.0)
+    for _ in range(30):
+        thrust, torque = MODEL.wrench(rotor[0])
+        for _ in range(8):
+            fleet.apply([0], [[0.0, 0.0, thrust[0]]], torque.tolist())
+            fleet.step()
+        physics.advance_motor(state, np.ones((1, 1), dtype=bool), rotor, np.zeros((1, 1, 3)), 8)
+    reference = fleet.states([0])[0]
+    fleet.close()
+    assert np.linalg.norm(reference[10:13]) > 10.0  # it spun up: the gyroscopic and torque terms matter
+    ours = state[0, 0]
+    np.testing.assert_allclose(np.delete(ours, range(3, 7)), np.delete(reference, range(3, 7)), rtol=0, atol=1e-9)
+    # q and -q are one rotation (Bullet reads the quaternion back from the body's rotation matrix): compare q q^T.
+    np.testing.assert_allclose(np.outer(ours[3:7], ours[3:7]), np.outer(reference[3:7], reference[3:7]), rtol=0, atol=1e-9)
+
+
+def test_free_fall_and_hover():
+    physics = BatchedPhysics(MODEL, 240, drag_coefficient=0.0)
+    state = np.tile(PARKED_ROW, (1, 2, 1))
+    state[0, :, 2] = 10.0
+    rotor = np.array([[[0.0] * 4, [MODEL.weight / 4] * 4]])  # drone 0 falls, drone 1 hovers
+    for _ in range(30):  # 1 s
+        physics.advance_motor(state, np.ones((1, 2), dtype=bool), rotor, np.zeros((1, 2, 3)), 8)
+    n, dt = 240, 1.0 / 240  # semi-implicit Euler: v_k = -g k dt, z drops by g dt^2 n (n + 1) / 2
+    assert state[0, 0, 9] == pytest.approx(-MODEL.gravity, rel=1e-12)
+    assert state[0, 0, 2] == pytest.approx(10.0 - MODEL.gravity * dt * dt * n * (n + 1) / 2, rel=1e-12)
+    np.testing.assert_allclose(state[0, 1, :3], [0.0, 0.0, 10.0], atol=1e-12)
+
+
+# ---------------------------------------------------------------------- the same task as the Bullet env
+
+
+@pytest.mark.parametrize("action_model", ACTION_MODELS)
+@pytest.mark.parametrize("wind", WIND_MODES)
+def test_agrees_with_bullet(action_model, wind):
+    obs_error, reward_error = _compare(30, n_drones=3, action_model=action_model, wind=wind, wind_strength=1.0,
+                                             drag_coefficient=0.03)
+    assert obs_error <= 1e-5 and reward_error <= 1e-4  # the issue's bar: 2e-3 and 1e-2
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [dict(collision_mode="remove", n_drones=4, observe_neighbors=2, proximity_horizon=0.5),
+     dict(join_steps=[0, 5, 12], n_drones=3, swap_probability=1.0),
+     dict(n_drones=14, observe_neighbors=3, wind="turbulence")],
+    ids=["remove-neighbors", "join", "fourteen"],
+)
+def test_agrees_with_bullet_on_the_task_options(kwargs):
+    obs_error, reward_error = _compare(60, **kwargs)
+    assert obs_error <= 1e-5 and reward_error <= 1e-4
+
+
+def test_same_events_as_bullet_on_scripted_encounters():
+    starts = np.array([[-0.5, 0.0, 1.0], [0.5, 0.0, 1.0]])
+    head_on = np.array([1.0, 0, 0, -1.0, 0, 0], dtype=np.float32)
+    for name, action, expect in [
+        ("head-on", head_on, (True, False)),
+        ("ground", np.array([0, 0, -1.0, 0, 0, 0], dtype=np.float32), (False, True)),
+        ("wall", np.array([0, 1.0, 0, 0, 1.0, 0], dtype=np.float32), (False, True)),
+    ]:
+        bullet = gym.make(NAV, n_drones=2, collision_model="sphere").unwrapped
+        batched = make_batched(n_drones=2)
+        bullet.reset(seed=0, options=dict(starts=starts))
+        batched.reset(seed=0, options=dict(starts=starts))
+        for t in range(200):
+            _, _, terminated, _, info = bullet.step(action)
+            _, _, terminated_v, _, info_v = batched.step(np.stack([action, action]))
+            assert terminated == terminated_v[0], f"{name}: the episode ends at another step ({t})"
+            if terminated:
+                break
+        assert terminated, name
+        final = info_v["final_info"]
+        assert (info["collided"].any(), info["crashed"].any()) == expect, name
+        for key in ("collided", "crashed"):
+            np.testing.assert_array_equal(info[key], final[key][0], err_msg=name)
+        bullet.close()
+
+
+def test_hover_env_batched():
+    bullet = gym.make("quad_envs/QuadHover-v0", n_drones=2, collision_model="sphere").unwrapped
+    batched = make_batched("quad_envs/QuadHover-v0", num_envs=3, n_drones=2)
+    bullet.reset(seed=7)
+    obs, _ = batched.reset(seed=7)
+    assert obs.shape == (3, 30) and batched.single_action_space.shape == (8,)
+    action = np.full(8, MODEL.hover_command, dtype=np.float32)
+    for _ in range(30):
+        obs_b, _, _, _, info = bullet.step(action)
+        obs, reward, *_, info_v = batched.step(np.tile(action, (3, 1)))
+    np.testing.assert_allclose(obs[0], obs_b, atol=1e-6)
+    np.testing.assert_allclose(info_v["reward_vector"][0], info["reward_vector"], atol=1e-5)
+    np.testing.assert_allclose(reward, info_v["reward_vector"].sum(axis=1), rtol=1e-6)
+
+
+def test_reset_options_for_every_env_or_each():
+    env = make_batched(num_envs=3, n_drones=2)
+    starts = np.array([[-0.5, 0.0, 1.0], [0.5, 0.0, 1.0]])
+    env.reset(seed=0, options=dict(starts=starts))
+    np.testing.assert_array_equal(env.positions, np.broadcast_to(starts, (3, 2, 3)))
+    each = np.stack([starts + [0.0, 0.1 * e, 0.0] for e in range(3)])
+    env.reset(seed=0, options=dict(targets=each))
+    np.testing.assert_array_equal(env.targets, each)
+    assert env.n_drones == 2 and env.positions.shape == (3, 2, 3)
+
+
+def test_bad_settings_name_the_argument():
+    with pytest.raises(ValueError, match="num_envs must be a positive integer, got 0"):
+        make_batched(num_envs=0)
+    with pytest.raises(ValueError, match=r"collision_model='both' needs Bullet's contacts"):
+        make_batched(collision_model="both")
+    with pytest.raises(ValueError, match=r"render_mode='rgb_array': the batched env does not render"):
+        make_batched(render_mode="rgb_array")
+    with pytest.raises(ValueError, match="n_drones must be a positive integer"):
+        make_batched(n_drones=0)
+    env = make_batched(num_envs=2, n_drones=2)
+    with pytest.raises(ValueError, match=r"options\['starts'\] must be 2 finite positions of shape \(2, 3\) or \(2, 2, 3\), got \(3, 3\)"):
+        env.reset(options=dict(starts=np.zeros((3, 3))))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action has shape \(2, 5\), expected \(2, 6\)"):
+        env.step(np.zeros((2, 5)))
+
+
+# ---------------------------------------------------------------------- the SB3 adapter
+
+
+def test_adapter_keeps_the_vec_env_contract():
+    check_vec_env(GymnasiumVecEnv(make_batched(num_envs=3, n_drones=2, episode_seconds=1.0)), steps=70)
+    check_vec_env(make_vec_env(NAV, n_envs=2, env_kwargs=dict(n_drones=2, episode_seconds=1.0)), steps=40)  # the checker's reference
+
+
+def test_adapter_equals_dummy_vec_env_over_bullet():
+    kwargs = dict(n_drones=2, collision_model="sphere", episode_seconds=1.0, wind="gusts")
+    adapter = GymnasiumVecEnv(make_batched(num_envs=3, **kwargs))
+    dummy = make_vec_env(NAV, n_envs=3, env_kwargs=kwargs)
+    adapter.seed(7)
+    dummy.seed(7)
+    np.testing.assert_array_equal(adapter.reset(), dummy.reset())
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(65):
+        action = rng.uniform(-1, 1, (3, 6)).astype(np.float32)
+        obs, rewards, dones, infos = adapter.step(action)
+        obs_d, rewards_d, dones_d, infos_d = dummy.step(action)
+        np.testing.assert_allclose(obs, obs_d, atol=1e-6)
+        np.testing.assert_allclose(rewards, rewards_d, atol=1e-5)
+        np.testing.assert_array_equal(dones, dones_d)
+        for info, info_d in zip(infos, infos_d):
+            np.testing.assert_allclose(info["reward_vector"], info_d["reward_vector"], atol=1e-5)
+            assert info["TimeLimit.truncated"] == info_d["TimeLimit.truncated"]
+            assert ("is_success" in info) == ("is_success" in info_d)
+            if "episode" in info_d:
+                ended += 1
+                assert info["episode"]["r"] == pytest.approx(info_d["episode"]["r"], abs=1e-4)
+                assert info["episode"]["l"] == info_d["episode"]["l"]
+                np.testing.assert_allclose(info["terminal_observation"], info_d["terminal_observation"], atol=1e-6)
+                assert info["episode_vector"]["r"].sum() == pytest.approx(info_d["episode"]["r"], abs=1e-4)
+    assert ended == 6  # two episodes of 30 steps in each of the 3 envs
+
+
+def test_adapter_reaches_the_envs_state_and_the_expert():
+    adapter = GymnasiumVecEnv(make_batched(num_envs=3, n_drones=2))
+    adapter.reset()
+    positions = adapter.get_attr("positions")
+    assert len(positions) == 3 and positions[0].shape == (2, 3)
+    assert adapter.get_attr("n_drones", indices=[1]) == [2]
+    assert adapter.get_attr("observation_space")[0].shape == (30,)
+    experts = adapter.env_method("scripted_action", indices=[0, 2])
+    assert len(experts) == 2 and experts[0].shape == (6,)
+    assert adapter.has_attr("reward_space") and not adapter.has_attr("no_such_thing")
+
+
+def test_adapter_refuses_next_step_autoreset():
+    with pytest.raises(ValueError, match="same-step autoreset mode"):
+        GymnasiumVecEnv(gym.make_vec("CartPole-v1", num_envs=2, vectorization_mode="sync"))
+    sync = gym.make_vec("CartPole-v1", num_envs=2, vectorization_mode="sync", vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP})
+    check_vec_env(GymnasiumVecEnv(sync), steps=60)
+
+
+@pytest.mark.parametrize("critic", ["single", "multi"])
+def test_trains_on_the_batched_env_with_vec_normalize(critic):
+    venv = VecNormalize(GymnasiumVecEnv(make_batched(num_envs=8, n_drones=2, episode_seconds=1.0)), norm_reward=False)
+    model = MultiCriticPPO("MlpPolicy", venv, critic=critic, n_steps=32, batch_size=128, n_epochs=2, seed=0)
+    assert model.n_critics == 2 and model.critic == critic
+    model.learn(512)
+    assert model.num_timesteps == 512 and len(model.ep_info_buffer) > 0
