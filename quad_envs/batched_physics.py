@@ -18,6 +18,7 @@ import math
 import numba as nb
 import numpy as np
 
+from quad_envs.controllers import attitude_rotor_thrusts
 from quad_envs.model import QuadrotorModel
 
 _QUARTER_PI = 0.25 * math.pi  # Bullet's ANGULAR_MOTION_THRESHOLD
@@ -135,18 +136,7 @@ def advance_direction(state, alive, force, attitude, wind, substeps, dt, mass, i
                 continue
             s, d, f, rotor = state[m], attitude[m], force[m], rotor_thrust[m]
             r = _rotation(s[3], s[4], s[5], s[6])
-            c0 = f[0] * r[2] + f[1] * r[5] + f[2] * r[8]
-            # twice vee(R_d^T R - R^T R_d) / 2 (rows 2, 0, 1 and columns 1, 2, 0 of R_d^T R) and the body rates R^T w
-            e0 = d[0, 2] * r[1] + d[1, 2] * r[4] + d[2, 2] * r[7] - (d[0, 1] * r[2] + d[1, 1] * r[5] + d[2, 1] * r[8])
-            e1 = d[0, 0] * r[2] + d[1, 0] * r[5] + d[2, 0] * r[8] - (d[0, 2] * r[0] + d[1, 2] * r[3] + d[2, 2] * r[6])
-            e2 = d[0, 1] * r[0] + d[1, 1] * r[3] + d[2, 1] * r[6] - (d[0, 0] * r[1] + d[1, 0] * r[4] + d[2, 0] * r[7])
-            c1 = g[0, 0] * e0 + g[1, 0] * (r[0] * s[10] + r[3] * s[11] + r[6] * s[12])
-            c2 = g[0, 1] * e1 + g[1, 1] * (r[1] * s[10] + r[4] * s[11] + r[7] * s[12])
-            c3 = g[0, 2] * e2 + g[1, 2] * (r[2] * s[10] + r[5] * s[11] + r[8] * s[12])
-            f0 = min(max(c0 * x[0, 0] + c1 * x[1, 0] + c2 * x[2, 0] + c3 * x[3, 0], 0.0), max_thrust)
-            f1 = min(max(c0 * x[0, 1] + c1 * x[1, 1] + c2 * x[2, 1] + c3 * x[3, 1], 0.0), max_thrust)
-            f2 = min(max(c0 * x[0, 2] + c1 * x[1, 2] + c2 * x[2, 2] + c3 * x[3, 2], 0.0), max_thrust)
-            f3 = min(max(c0 * x[0, 3] + c1 * x[1, 3] + c2 * x[2, 3] + c3 * x[3, 3], 0.0), max_thrust)
+            f0, f1, f2, f3 = attitude_rotor_thrusts(r, s[10], s[11], s[12], f, d, g, x, max_thrust)
             wrench = _body_wrench(s, r, f0, f1, f2, f3, wind[m], drag, allocation)
             _integrate(s, r, wrench, mass, ix, iy, iz, gravity, dt)
             rotor[0], rotor[1], rotor[2], rotor[3] = f0, f1, f2, f3

@@ -1,5 +1,8 @@
 """The onboard "firmware" of the direction action model: velocity commands to rotor thrusts."""
 
+import math
+
+import numba as nb
 import numpy as np
 
 from quad_envs.model import QuadrotorModel
@@ -33,9 +36,6 @@ def rotation_matrices(quaternions: np.ndarray) -> np.ndarray:
     """
     outer = (quaternions[:, :, None] * quaternions[:, None, :]).reshape(-1, 16)
     return (outer @ _ROTATION_FORM + _IDENTITY_FLAT).reshape(-1, 3, 3)
-
-
-_VEE_ROWS, _VEE_COLS = np.array([2, 0, 1]), np.array([1, 2, 0])
 
 
 class VelocityController:
@@ -77,50 +77,101 @@ class VelocityController:
 
     def plan(self, command: np.ndarray, dt: float, pos: np.ndarray, vel: np.ndarray) -> None:
         """
-        The outer loop: desired thrust vector and attitude for the next ``dt``.
+        The outer loop (:func:`plan_drones`): desired thrust vector and attitude for the next ``dt``.
 
         :param command: (n, 3) velocity commands in [-1, 1] (times ``max_speed``), already clipped
         :param dt: control period, s
         :param pos: (n, 3) positions
         :param vel: (n, 3) world-frame velocities
         """
-        g = self.model.gravity
-        velocity_ref = self.max_speed * command
-        error = self.reference + velocity_ref * dt - pos
-        distance = np.sqrt((error**2).sum(axis=1, keepdims=True))
-        error *= np.minimum(1.0, self.max_reference_error / np.maximum(distance, 1e-9))
-        self.reference = pos + error
-
-        accel = self.kp * error + self.kv * (velocity_ref - vel)
-        horizontal = np.sqrt((accel[:, :2] ** 2).sum(axis=1, keepdims=True))
-        accel[:, :2] *= np.minimum(1.0, g * np.tan(self.max_tilt) / np.maximum(horizontal, 1e-9))
-        accel[:, 2] = np.minimum(np.maximum(accel[:, 2], -0.6 * g), (self.model.thrust_to_weight * np.cos(self.max_tilt) - 1.0) * g)
-        self.force = self.model.mass * (accel + np.array([0.0, 0.0, g]))
-
-        # Desired attitude: body z along the force, zero yaw (body x in the world x-z plane).
-        b3 = self.force / np.sqrt((self.force**2).sum(axis=1, keepdims=True))
-        b2 = np.zeros_like(b3)  # b3 x world x
-        b2[:, 1], b2[:, 2] = b3[:, 2], -b3[:, 1]
-        b2 /= np.sqrt((b2**2).sum(axis=1, keepdims=True))
-        attitude = np.empty((len(b3), 3, 3))
-        attitude[:, 0, 0] = b2[:, 1] * b3[:, 2] - b2[:, 2] * b3[:, 1]  # b1 = b2 x b3 (b2 has no x part)
-        attitude[:, 1, 0] = b2[:, 2] * b3[:, 0]
-        attitude[:, 2, 0] = -b2[:, 1] * b3[:, 0]
-        attitude[:, :, 1], attitude[:, :, 2] = b2, b3
-        self.attitude = attitude
+        m = self.model
+        limits = np.array([m.gravity * np.tan(self.max_tilt), -0.6 * m.gravity, (m.thrust_to_weight * np.cos(self.max_tilt) - 1.0) * m.gravity])
+        plan_drones(np.ascontiguousarray(command, dtype=float), dt, np.ascontiguousarray(pos), np.ascontiguousarray(vel),
+                    self.max_speed, self.kp, self.kv, self.max_reference_error, limits, m.mass, m.gravity,
+                    self.reference, self.force, self.attitude)
 
     def rotor_thrusts(self, rot: np.ndarray, ang_vel: np.ndarray) -> np.ndarray:
         """
-        The inner loop.
+        The inner loop (:func:`attitude_rotor_thrusts` for every drone).
 
         :param rot: (n, 3, 3) body-to-world rotations
         :param ang_vel: (n, 3) world-frame angular velocities
         :return: (n, 4) rotor thrusts, N
         """
-        wrench = np.empty((rot.shape[0], 4))
-        wrench[:, 0] = (self.force * rot[:, :, 2]).sum(axis=1)
-        relative = self.attitude.transpose(0, 2, 1) @ rot
-        err_rot = relative[:, _VEE_ROWS, _VEE_COLS] - relative[:, _VEE_COLS, _VEE_ROWS]  # twice vee(R_d^T R - R^T R_d)/2
-        rate_body = (ang_vel[:, None, :] @ rot)[:, 0]
-        wrench[:, 1:] = self.torque_gains[0] * err_rot + self.torque_gains[1] * rate_body
-        return np.minimum(np.maximum(wrench @ self.mixer, 0.0), self.model.max_rotor_thrust)
+        out = np.empty((len(rot), 4))
+        _rotor_thrusts(np.ascontiguousarray(rot).reshape(-1, 9), np.ascontiguousarray(ang_vel), self.force, self.attitude,
+                       self.torque_gains, self.mixer, self.model.max_rotor_thrust, out)
+        return out
+
+
+_inline = nb.njit(cache=True, error_model="numpy", inline="always")
+
+
+@nb.njit(cache=True, error_model="numpy")
+def plan_drones(command, dt, pos, vel, max_speed, kp, kv, max_reference_error, limits, mass, gravity,
+                reference, force, attitude):
+    """
+    The outer loop of :class:`VelocityController` for each drone: the reference position integrates the
+    commanded velocity (never more than ``max_reference_error`` ahead), a PD law gives the desired acceleration
+    (horizontal part at most ``limits[0]``, vertical within ``limits[1:]``), hence the desired force (world frame)
+    and attitude (body z along the force, zero yaw: body x in the world x-z plane). Updates ``reference``,
+    ``force`` (n, 3) and ``attitude`` (n, 3, 3) in place.
+    """
+    for m in range(len(command)):
+        vx, vy, vz = max_speed * command[m, 0], max_speed * command[m, 1], max_speed * command[m, 2]
+        ex = reference[m, 0] + vx * dt - pos[m, 0]
+        ey = reference[m, 1] + vy * dt - pos[m, 1]
+        ez = reference[m, 2] + vz * dt - pos[m, 2]
+        shrink = min(1.0, max_reference_error / max(math.sqrt(ex * ex + ey * ey + ez * ez), 1e-9))
+        ex, ey, ez = ex * shrink, ey * shrink, ez * shrink
+        reference[m, 0], reference[m, 1], reference[m, 2] = pos[m, 0] + ex, pos[m, 1] + ey, pos[m, 2] + ez
+        ax, ay, az = kp * ex + kv * (vx - vel[m, 0]), kp * ey + kv * (vy - vel[m, 1]), kp * ez + kv * (vz - vel[m, 2])
+        shrink = min(1.0, limits[0] / max(math.sqrt(ax * ax + ay * ay), 1e-9))
+        ax, ay, az = ax * shrink, ay * shrink, min(max(az, limits[1]), limits[2])
+        fx, fy, fz = mass * ax, mass * ay, mass * (az + gravity)
+        force[m, 0], force[m, 1], force[m, 2] = fx, fy, fz
+        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        b3x, b3y, b3z = fx / norm, fy / norm, fz / norm
+        norm = math.sqrt(b3z * b3z + b3y * b3y)  # b2 = b3 x world x, normalized
+        b2y, b2z = b3z / norm, -b3y / norm
+        d = attitude[m]
+        d[0, 0], d[1, 0], d[2, 0] = b2y * b3z - b2z * b3y, b2z * b3x, -b2y * b3x  # b1 = b2 x b3 (b2 has no x part)
+        d[0, 1], d[1, 1], d[2, 1] = 0.0, b2y, b2z
+        d[0, 2], d[1, 2], d[2, 2] = b3x, b3y, b3z
+
+
+@_inline
+def attitude_rotor_thrusts(r, wx, wy, wz, f, d, g, x, max_thrust):
+    """
+    The inner loop of :class:`VelocityController` for one drone: a geometric attitude controller on SO(3)
+    (Lee et al., 2010) gives body torques, the inverse rotor mixer rotor thrusts, clipped to what the rotors can do.
+
+    :param r: the body-to-world rotation, row by row (9 values)
+    :param wx: world-frame angular velocity (with ``wy``, ``wz``)
+    :param f: (3,) the desired force (world frame)
+    :param d: (3, 3) the desired attitude
+    :param g: (2, 3) attitude and rate gains times the inertia
+    :param x: (4, 4) mixer, from [thrust, torques] to rotor thrusts
+    :return: the four rotor thrusts, N
+    """
+    c0 = f[0] * r[2] + f[1] * r[5] + f[2] * r[8]
+    # twice vee(R_d^T R - R^T R_d) / 2 (rows 2, 0, 1 and columns 1, 2, 0 of R_d^T R) and the body rates R^T w
+    e0 = d[0, 2] * r[1] + d[1, 2] * r[4] + d[2, 2] * r[7] - (d[0, 1] * r[2] + d[1, 1] * r[5] + d[2, 1] * r[8])
+    e1 = d[0, 0] * r[2] + d[1, 0] * r[5] + d[2, 0] * r[8] - (d[0, 2] * r[0] + d[1, 2] * r[3] + d[2, 2] * r[6])
+    e2 = d[0, 1] * r[0] + d[1, 1] * r[3] + d[2, 1] * r[6] - (d[0, 0] * r[1] + d[1, 0] * r[4] + d[2, 0] * r[7])
+    c1 = g[0, 0] * e0 + g[1, 0] * (r[0] * wx + r[3] * wy + r[6] * wz)
+    c2 = g[0, 1] * e1 + g[1, 1] * (r[1] * wx + r[4] * wy + r[7] * wz)
+    c3 = g[0, 2] * e2 + g[1, 2] * (r[2] * wx + r[5] * wy + r[8] * wz)
+    f0 = min(max(c0 * x[0, 0] + c1 * x[1, 0] + c2 * x[2, 0] + c3 * x[3, 0], 0.0), max_thrust)
+    f1 = min(max(c0 * x[0, 1] + c1 * x[1, 1] + c2 * x[2, 1] + c3 * x[3, 1], 0.0), max_thrust)
+    f2 = min(max(c0 * x[0, 2] + c1 * x[1, 2] + c2 * x[2, 2] + c3 * x[3, 2], 0.0), max_thrust)
+    f3 = min(max(c0 * x[0, 3] + c1 * x[1, 3] + c2 * x[2, 3] + c3 * x[3, 3], 0.0), max_thrust)
+    return f0, f1, f2, f3
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _rotor_thrusts(rot, ang_vel, force, attitude, gains, mixer, max_thrust, out):
+    for m in range(len(rot)):
+        r = (rot[m, 0], rot[m, 1], rot[m, 2], rot[m, 3], rot[m, 4], rot[m, 5], rot[m, 6], rot[m, 7], rot[m, 8])
+        out[m] = attitude_rotor_thrusts(r, ang_vel[m, 0], ang_vel[m, 1], ang_vel[m, 2], force[m], attitude[m], gains,
+                                        mixer, max_thrust)

@@ -13,6 +13,7 @@ from gymnasium import spaces
 
 from quad_envs.controllers import VelocityController
 from quad_envs.model import QuadrotorModel
+from quad_envs.task_kernels import own_observation, step_events
 from quad_envs.wind import WIND_MODES, WindModel
 
 ACTION_MODELS = ("motor", "direction")
@@ -27,16 +28,6 @@ def check_choice(name: str, value: Any, allowed: tuple) -> None:
     """:raises ValueError: naming ``name`` and the allowed values when ``value`` is not one of them"""
     if value not in allowed:
         raise ValueError(f"Unknown {name} {value!r}: expected one of {allowed}")
-
-
-def euler_angles(quat: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (rad) of xyzw quaternions (..., 4) -> (..., 3)."""
-    x, y, z, w = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
-    return np.stack([
-        np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-        np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)),
-        np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
-    ], axis=-1)
 
 
 class FleetTask:
@@ -176,21 +167,12 @@ class FleetTask:
         """(E, N, 4) xyzw drone orientations."""
         return self.state[..., 3:7]
 
-    def cos_tilt(self) -> np.ndarray:
-        """(E, N) cosine of the angle between body z and world z."""
-        return 1.0 - 2.0 * (self.state[..., 3:5] ** 2).sum(axis=-1)
-
     def tilt(self) -> np.ndarray:
         """(E, N) angle between body z and world z, rad."""
-        return np.arccos(np.clip(self.cos_tilt(), -1.0, 1.0))
+        return np.arccos(np.clip(1.0 - 2.0 * (self.state[..., 3:5] ** 2).sum(axis=-1), -1.0, 1.0))
 
     def target_distance(self) -> np.ndarray:
         return np.sqrt(((self.targets - self.positions) ** 2).sum(axis=-1))
-
-    def pair_distances(self) -> np.ndarray:
-        """(E, P) distance between the drones of each pair ``(self.pair_rows[p], self.pair_cols[p])``, m."""
-        pos = self.positions
-        return np.sqrt(((pos[:, self.pair_rows] - pos[:, self.pair_cols]) ** 2).sum(axis=-1))
 
     def pair_alive(self) -> np.ndarray:
         """(E, P) whether both drones of each pair fly."""
@@ -201,17 +183,18 @@ class FleetTask:
         return pair_values @ self._incidence
 
     def observation(self) -> np.ndarray:
-        """(E, N, 15) per drone position, velocity, roll/pitch/yaw, angular rate, vector to target, scaled, clipped."""
-        state = self.state
-        obs = np.concatenate([state[..., 0:3], state[..., 7:10], euler_angles(state[..., 3:7]), state[..., 10:13],
-                              self.targets - state[..., 0:3]], axis=-1)
-        obs *= self._inverse_obs_scale
-        obs[~self.alive] = 0.0
-        return np.clip(obs, -1.0, 1.0, out=obs)
+        """
+        (E, N, D) float32: per drone position, velocity, roll/pitch/yaw, angular rate and vector to its target,
+        scaled and clipped (:func:`~quad_envs.task_kernels.own_observation`), in the first 15 of the D values a
+        drone has in the observation space.
+        """
+        out = np.empty((self.n_envs, self.n_drones, self.observation_space.shape[0] // self.n_drones), dtype=np.float32)
+        own_observation(self.state, self.targets, self.alive, self._inverse_obs_scale, out)
+        return out
 
     def flat_observation(self) -> np.ndarray:
         """(E, observation size) float32: :meth:`observation` with each env's drones concatenated."""
-        return self.observation().astype(np.float32).reshape(self.n_envs, -1)
+        return self.observation().reshape(self.n_envs, -1)
 
     # ------------------------------------------------------------------ episodes
 
@@ -290,12 +273,9 @@ class FleetTask:
                                  self.velocities.reshape(-1, 3))
             self.rotor_thrust = self.physics.advance_direction(self.state, self.alive, self.controller, wind, self.substeps)
         self.steps += 1
-        self.distance = self.target_distance()
 
-        pair_distance = self.pair_distances()
-        pair_collided = self.collisions(pair_distance)
+        pair_distance, pair_collided, crashed = self.events()
         collided = (self.per_drone(pair_collided) > 0) & self.alive
-        crashed = self.crashes()
         terms = self.reward_terms(previous_distance, dict(collided=collided, crashed=crashed, pair_distance=pair_distance))
         if not was_alive.all():
             terms = {name: np.where(was_alive, value, 0.0) for name, value in terms.items()}
@@ -320,24 +300,27 @@ class FleetTask:
         info["is_success"] = (info["at_target"] | ~self.alive).all(axis=1) & ~collided.any(axis=1) & self.alive.any(axis=1)
         return rewards, terminated, truncated, info
 
-    def collisions(self, pair_distance: np.ndarray) -> np.ndarray:
-        """(E, P) the pairs that collided this step: the sphere model and/or the backend's contacts."""
-        collided = np.zeros(pair_distance.shape, dtype=bool)
-        if self.collision_model in ("sphere", "both"):
-            collided |= pair_distance < 2.0 * self.safety_radius
+    def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        The step's events (:func:`~quad_envs.task_kernels.step_events`), ``self.distance`` updated: the (E, P) pair
+        distances, the (E, P) pairs that collided (the sphere model and/or the backend's contacts, both drones
+        alive) and the (E, N) drones that crashed (on the ground, out of the arena, flipped, non-finite state).
+        """
+        E, n, pairs = self.n_envs, self.n_drones, len(self.pair_rows)
+        pair_distance, pair_collided = np.empty((E, pairs)), np.empty((E, pairs), dtype=bool)
+        crashed, cos_tilt = np.empty((E, n), dtype=bool), np.empty((E, n))
+        self.distance = np.empty((E, n))  # a new array: the step's info and previous_distance keep theirs
+        spheres = 2.0 * self.safety_radius if self.collision_model in ("sphere", "both") else -np.inf
+        step_events(self.state, self.targets, self.alive, self.pair_rows, self.pair_cols, spheres, self.arena_half_width,
+                    self.arena_height, self.model.collision_radius + 0.02, self.distance, pair_distance, pair_collided,
+                    crashed, cos_tilt)
         if self.collision_model in ("bullet", "both"):
             index = {pair: p for p, pair in enumerate(zip(self.pair_rows.tolist(), self.pair_cols.tolist()))}
-            for e in range(self.n_envs):
+            pair_alive = self.pair_alive()
+            for e in range(E):
                 for pair in self.physics.contact_pairs(e):
-                    collided[e, index[pair]] = True
-        return collided & self.pair_alive()
-
-    def crashes(self) -> np.ndarray:
-        """(E, N) drones on the ground, out of the arena, flipped or with a non-finite state."""
-        pos = self.positions
-        inside = (np.abs(pos[..., :2]).max(axis=-1) <= self.arena_half_width) & (pos[..., 2] <= self.arena_height)
-        flying = (pos[..., 2] >= self.model.collision_radius + 0.02) & (self.cos_tilt() >= 0.0)
-        return self.alive & ~(inside & flying & np.isfinite(self.state).all(axis=-1))
+                    pair_collided[e, index[pair]] |= pair_alive[e, index[pair]]
+        return pair_distance, pair_collided, crashed
 
     def info(self, rewards, terms, collided, crashed, pair_collided) -> dict[str, Any]:
         """The step's info as arrays with an env axis (E, N, ...)."""

@@ -7,6 +7,7 @@ from gymnasium import spaces
 
 from quad_envs.fleet_env import QuadFleetEnv
 from quad_envs.fleet_task import OBS_PER_DRONE, FleetTask
+from quad_envs.task_kernels import neighbor_observation
 
 NEIGHBOR_RANGE = 1.0  # m: the scale of a neighbour's relative position (clipped: further reads as 1 m)
 NEIGHBOR_SPEED = 2.0  # m/s: the scale of a neighbour's relative velocity
@@ -101,24 +102,10 @@ class NavigationTask(FleetTask):
 
     def observation(self) -> np.ndarray:
         """(E, N, 15 + 6 k): the own state and the relative positions and velocities of the k nearest drones."""
-        own = super().observation()
-        k = self.observe_neighbors
-        if k == 0:
-            return own
-        E, n, pos, vel, alive = self.n_envs, self.n_drones, self.positions, self.velocities, self.alive
-        distance = np.sqrt(((pos[:, :, None] - pos[:, None]) ** 2).sum(axis=-1))
-        distance[np.broadcast_to(np.eye(n, dtype=bool), (E, n, n)) | ~alive[:, None, :]] = np.inf
-        if k > n:  # slots beyond the other n - 1 drones read as absent
-            distance = np.concatenate([distance, np.full((E, n, k - n), np.inf)], axis=2)
-        nearest = np.argsort(distance, axis=2, kind="stable")[:, :, :k]
-        present = np.isfinite(np.take_along_axis(distance, nearest, axis=2))[..., None]
-        nearest = np.minimum(nearest, n - 1)  # padding columns: any index, masked by ``present``
-        envs = np.arange(E)[:, None, None]
-        relative_position = np.where(present, pos[envs, nearest] - pos[:, :, None], NEIGHBOR_RANGE)  # absent: far away
-        relative_velocity = np.where(present, vel[envs, nearest] - vel[:, :, None], 0.0)
-        neighbors = np.concatenate([relative_position / NEIGHBOR_RANGE, relative_velocity / NEIGHBOR_SPEED], axis=3).reshape(E, n, 6 * k)
-        neighbors[~alive] = 0.0
-        return np.concatenate([own, np.clip(neighbors, -1.0, 1.0)], axis=2)
+        out = super().observation()
+        if self.observe_neighbors > 0:
+            neighbor_observation(self.state, self.alive, self.observe_neighbors, NEIGHBOR_RANGE, NEIGHBOR_SPEED, out)
+        return out
 
     def scripted_actions(self) -> np.ndarray:
         """(E, N 3) the actions :class:`PotentialFieldPolicy` (default settings) takes in every env."""

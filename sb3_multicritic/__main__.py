@@ -12,12 +12,12 @@ import torch as th
 from rich.console import Console
 from rich.table import Table
 from stable_baselines3.common.callbacks import CallbackList
-from stable_baselines3.common.env_util import make_vec_env
 
 import quad_envs  # noqa: F401  (registers the env ids)
 from sb3_multicritic import MultiCriticPPO, similarity
 from sb3_multicritic.common.callbacks import BehaviorCloningCallback, FleetMetricsCallback
 from sb3_multicritic.common.checkpoints import attempt_logger, discard_checkpoint, save_atomically, train_with_checkpoints
+from sb3_multicritic.common.vec_env import make_vec_env_from_id
 from sb3_multicritic.experiments.grid import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
 from sb3_multicritic.experiments.report import progress_rows
 from sb3_multicritic.plots import plot_learning_curves_from_logs
@@ -43,6 +43,7 @@ def main(argv: list[str] | None = None) -> None:
 
     hyperparams = zoo_hyperparams(ENV_ID)
     config_envs = int(hyperparams.pop("n_envs", 4))
+    vectorization_mode = hyperparams.pop("vectorization_mode", "sync")
     callbacks = [FleetMetricsCallback(), *pop_callbacks(hyperparams)]  # the entry's warm start by behavior cloning
     for callback in callbacks:
         if isinstance(callback, BehaviorCloningCallback):
@@ -51,7 +52,7 @@ def main(argv: list[str] | None = None) -> None:
             callback.verbose = max(callback.verbose, 1)
     n_envs = args.n_envs or config_envs
     env_kwargs = {**zoo_env_kwargs(ENV_ID), "n_drones": args.n_drones}
-    env = make_vec_env(ENV_ID, n_envs=n_envs, seed=args.seed, env_kwargs=env_kwargs)
+    env = make_vec_env_from_id(ENV_ID, n_envs, args.seed, env_kwargs, vectorization_mode)
     console.print(f"Training MultiCriticPPO(critic={args.critic!r}) on {ENV_ID} with {args.n_drones} drones, "
                   f"{args.timesteps:,} steps, zoo_configs/mcppo.yml: {hyperparams}, env {env_kwargs}")
     output = args.output
@@ -68,6 +69,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     save_atomically(model, output / "model.zip")
     discard_checkpoint(output)
+    env.close()
     curve = plot_learning_curves_from_logs({args.critic: [progress_rows(output)]}, "rollout/aggregated_reward",
                                            output / "learning_curve.png", title=f"{ENV_ID}, {args.n_drones} drones")
     replay_env = gym.make(ENV_ID, render_mode="rgb_array", render_size=(320, 240), **env_kwargs)

@@ -253,3 +253,18 @@ def test_trains_on_the_batched_env_with_vec_normalize(critic):
     assert model.n_critics == 2 and model.critic == critic
     model.learn(512)
     assert model.num_timesteps == 512 and len(model.ep_info_buffer) > 0
+
+
+def test_make_vec_env_from_id():
+    from sb3_multicritic.common.vec_env import make_vec_env_from_id
+
+    batched = make_vec_env_from_id(NAV, 3, seed=5, env_kwargs=dict(n_drones=2), vectorization_mode="vector_entry_point")
+    dummy = make_vec_env_from_id(NAV, 3, seed=5, env_kwargs=dict(n_drones=2, collision_model="sphere"))
+    assert isinstance(batched, GymnasiumVecEnv)
+    np.testing.assert_array_equal(batched.reset(), dummy.reset())
+    with pytest.raises(ValueError, match="Unknown vectorization_mode 'async'"):
+        make_vec_env_from_id(NAV, 2, vectorization_mode="async")
+    with pytest.raises(ValueError, match="quad_envs/Arm-v0 has no vector entry point"):
+        make_vec_env_from_id("quad_envs/Arm-v0", 2, vectorization_mode="vector_entry_point")
+    with pytest.raises(ValueError, match="n_envs must be a positive integer, got 0"):
+        make_vec_env_from_id(NAV, 0)

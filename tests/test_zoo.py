@@ -83,3 +83,21 @@ def test_unregistered_env_id_or_missing_entry(tmp_path):
         main(["train", "--algo", "mcppo", "--env", "NoSuchEnv-v9", "--conf-file", str(path)])
     with pytest.raises(SystemExit, match=r"mcppo.yml has no entry for 'CartPole-v1'"):
         main(["train", "--algo", "mcppo", "--env", "CartPole-v1"])
+
+
+def test_an_entry_with_vectorization_mode_trains_on_the_batched_env(tmp_path, monkeypatch):
+    import sb3_multicritic.zoo.manager as manager
+    from sb3_multicritic.common.vec_env import GymnasiumVecEnv
+
+    made = []
+    original = manager.make_vec_env_from_id
+
+    def recording(*args, **kwargs):
+        made.append(original(*args, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(manager, "make_vec_env_from_id", recording)
+    main(["train", "--algo", "mcppo", "--env", "quad_envs/MultiQuadNav-v0", "-n", "256", "-f", str(tmp_path), "--eval-freq", "-1",
+          "--seed", "0", *SMALL, "vectorization_mode:'vector_entry_point'", "callback:None"])
+    assert len(made) == 1 and isinstance(made[0], GymnasiumVecEnv) and made[0].num_envs == 2
+    assert len(list(tmp_path.glob("mcppo/*/*.zip"))) == 1

@@ -157,3 +157,33 @@ class GymnasiumVecEnv(VecEnv):
         if isinstance(indices, int):
             return [indices]
         return indices
+
+
+#: ``vectorization_mode`` values of :func:`make_vec_env_from_id`: SB3's DummyVecEnv, or the id's own batched env.
+VECTORIZATION_MODES = ("sync", "vector_entry_point")
+
+
+def make_vec_env_from_id(env_id: str, n_envs: int, seed: int | None = None, env_kwargs: dict[str, Any] | None = None,
+                         vectorization_mode: str = "sync") -> VecEnv:
+    """
+    The training VecEnv of an env id: SB3's ``make_vec_env`` (``DummyVecEnv`` of ``Monitor``-wrapped envs) with
+    ``vectorization_mode="sync"``, or with ``"vector_entry_point"`` the id's batched env
+    (``gymnasium.make_vec(env_id, n_envs, vectorization_mode="vector_entry_point", **env_kwargs)``) in
+    :class:`GymnasiumVecEnv`; env i is seeded with ``seed + i`` either way.
+
+    :raises ValueError: naming ``vectorization_mode`` when it is unknown or the id has no vector entry point
+    """
+    from stable_baselines3.common.env_util import make_vec_env
+
+    if vectorization_mode not in VECTORIZATION_MODES:
+        raise ValueError(f"Unknown vectorization_mode {vectorization_mode!r}: expected one of {VECTORIZATION_MODES}")
+    if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+        raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
+    if vectorization_mode == "sync":
+        return make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
+    if gym.spec(env_id).vector_entry_point is None:
+        raise ValueError(f"vectorization_mode='vector_entry_point': {env_id} has no vector entry point (no batched env); "
+                         "use vectorization_mode='sync'")
+    venv = GymnasiumVecEnv(gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **(env_kwargs or {})))
+    venv.seed(seed)
+    return venv

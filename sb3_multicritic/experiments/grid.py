@@ -26,7 +26,7 @@ PROFILES: dict[str, dict[str, Any]] = {
                   seeds=8, timesteps=2_000_000),
 }
 #: rl_zoo3 keys of a zoo_configs entry that are not MultiCriticPPO arguments.
-_ZOO_ONLY = ("n_envs", "n_timesteps", "policy", "env_kwargs", "normalize", "callback")
+_ZOO_ONLY = ("n_envs", "n_timesteps", "policy", "env_kwargs", "normalize", "callback", "vectorization_mode")
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,8 @@ def _zoo_entry(env_id: str) -> tuple[Path | None, dict[str, Any]]:
 def zoo_hyperparams(env_id: str) -> dict[str, Any]:
     """
     The MultiCriticPPO arguments of the env's entry in the shipped ``zoo_configs/mcppo.yml`` (empty if none),
-    ``n_envs`` and ``callback`` kept (see :func:`pop_callbacks`). As in rl_zoo3, a ``policy_kwargs`` string is
+    ``n_envs``, ``vectorization_mode`` (see :func:`~sb3_multicritic.common.vec_env.make_vec_env_from_id`) and
+    ``callback`` kept (see :func:`pop_callbacks`). As in rl_zoo3, a ``policy_kwargs`` string is
     evaluated as a Python expression and ``"lin_<value>"`` for ``learning_rate``, ``clip_range`` or
     ``clip_range_vf`` decays linearly from value to 0.
     """
@@ -91,7 +92,8 @@ def zoo_hyperparams(env_id: str) -> dict[str, Any]:
     from stable_baselines3.common.utils import LinearSchedule
 
     path, entry = _zoo_entry(env_id)
-    hyperparams = {key: value for key, value in entry.items() if key in ("n_envs", "callback") or key not in _ZOO_ONLY and key != "critic"}
+    hyperparams = {key: value for key, value in entry.items()
+                   if key in ("n_envs", "callback", "vectorization_mode") or key not in _ZOO_ONLY and key != "critic"}
     if isinstance(hyperparams.get("policy_kwargs"), str):
         hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"], {"__builtins__": {}}, {"dict": dict, "nn": th.nn})
     for key in ("learning_rate", "clip_range", "clip_range_vf"):
@@ -152,12 +154,12 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     import gymnasium as gym
     import torch as th
     from stable_baselines3.common.callbacks import CallbackList
-    from stable_baselines3.common.env_util import make_vec_env
 
     import quad_envs  # noqa: F401  (registers the env ids in worker processes)
     from sb3_multicritic import MultiCriticPPO
     from sb3_multicritic.common.callbacks import FleetMetricsCallback
     from sb3_multicritic.common.checkpoints import attempt_logger, save_atomically, train_with_checkpoints
+    from sb3_multicritic.common.vec_env import make_vec_env_from_id
     from sb3_multicritic.evaluation import evaluate
 
     th.set_num_threads(1)
@@ -165,15 +167,17 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     _write_json(folder / "config.json", asdict(spec))
     hyperparams = dict(spec.hyperparams)
     n_envs = int(hyperparams.pop("n_envs", 4))
+    vectorization_mode = hyperparams.pop("vectorization_mode", "sync")
     callbacks = [FleetMetricsCallback(), *pop_callbacks(hyperparams)]
     env_kwargs = {**spec.env_kwargs, "n_drones": spec.n_drones}
-    env = make_vec_env(spec.env_id, n_envs=n_envs, seed=spec.seed, env_kwargs=env_kwargs)
+    env = make_vec_env_from_id(spec.env_id, n_envs, spec.seed, env_kwargs, vectorization_mode)
     logger = attempt_logger(folder)
     model_kwargs = dict(policy="MlpPolicy", critic=spec.critic, seed=spec.seed, **hyperparams)
     save_freq = max(spec.timesteps // 10, 1)
     model = train_with_checkpoints(MultiCriticPPO, env, spec.timesteps, folder, save_freq, model_kwargs=model_kwargs,
                                    callback=CallbackList(callbacks), logger=logger)
     save_atomically(model, folder / "model.zip")
+    env.close()
 
     eval_env = gym.make(spec.env_id, **env_kwargs).unwrapped
     metrics = evaluate(model, eval_env, spec.eval_episodes, seed=1_000_000 + 1000 * spec.seed)

@@ -11,17 +11,21 @@ CONFIG_DIRS = (Path(__file__).resolve().parents[2] / "zoo_configs", Path(sys.pre
 
 def register() -> None:
     """
-    Add ``mcppo`` to rl_zoo3's ``ALGOS``, ``HYPERPARAMS_SAMPLER`` and ``HYPERPARAMS_CONVERTER``.
+    Add ``mcppo`` to rl_zoo3's ``ALGOS``, ``HYPERPARAMS_SAMPLER`` and ``HYPERPARAMS_CONVERTER``, and the entry key
+    ``vectorization_mode`` to its experiment manager (:class:`~sb3_multicritic.zoo.manager.ExperimentManager`).
 
     The sampler is rl_zoo3's PPO one (MultiCriticPPO has all of PPO's hyperparameters); the new arguments
     (``critic``, ``ratio``, ...) come from the YAML entry, which rl_zoo3 merges with the sampled values.
     Importing :mod:`quad_envs` registers the quadcopter env ids in this process.
     """
+    import rl_zoo3.train
     from rl_zoo3 import hyperparams_opt, utils
 
     import quad_envs  # noqa: F401  (registers quad_envs/...)
     import sb3_multicritic
+    from sb3_multicritic.zoo.manager import ExperimentManager
 
+    rl_zoo3.train.ExperimentManager = ExperimentManager
     utils.ALGOS["mcppo"] = sb3_multicritic.MultiCriticPPO
     hyperparams_opt.HYPERPARAMS_SAMPLER["mcppo"] = hyperparams_opt.sample_ppo_params
     hyperparams_opt.HYPERPARAMS_CONVERTER["mcppo"] = hyperparams_opt.convert_onpolicy_params
@@ -40,6 +44,7 @@ def default_config(algo: str) -> Path | None:
 ZOO_KEYS = {
     "n_envs", "n_timesteps", "policy", "env_kwargs", "normalize", "normalize_kwargs", "env_wrapper", "frame_stack",
     "callback", "vec_env_wrapper", "monitor_kwargs", "policy_kwargs", "learning_rate", "clip_range", "clip_range_vf",
+    "vectorization_mode",  # ours: "vector_entry_point" trains on the id's batched env (see zoo.manager)
 }
 
 

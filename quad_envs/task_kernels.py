@@ -1,0 +1,133 @@
+"""
+The compiled loops of the fleet task (:mod:`quad_envs.fleet_task`): observations, neighbours and the step's events,
+over arrays of shape (E, N, ...), one pass over the drones instead of dozens of numpy calls. The Bullet env runs
+them with E = 1, the batched env with its E.
+"""
+
+import math
+
+import numba as nb
+import numpy as np
+
+_jit = nb.njit(cache=True, error_model="numpy")
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _clip1(value):
+    """``value`` clipped to [-1, 1], NaN kept (as ``np.clip``)."""
+    if value > 1.0:
+        return 1.0
+    if value < -1.0:
+        return -1.0
+    return value
+
+
+@_jit
+def own_observation(state, targets, alive, inverse_scale, out):
+    """
+    Per drone position, velocity, roll/pitch/yaw, angular rate and vector to its target, times ``inverse_scale``
+    and clipped, into ``out[..., :15]`` (zeros for drones not alive).
+
+    :param state: (E, N, 13)
+    :param targets: (E, N, 3)
+    :param alive: (E, N)
+    :param inverse_scale: (15,)
+    :param out: (E, N, D >= 15), float32
+    """
+    for e in range(state.shape[0]):
+        for i in range(state.shape[1]):
+            o = out[e, i]
+            if not alive[e, i]:
+                for j in range(15):
+                    o[j] = 0.0
+                continue
+            s, t = state[e, i], targets[e, i]
+            x, y, z, w = s[3], s[4], s[5], s[6]
+            sine_pitch = 2.0 * (w * y - z * x)
+            sine_pitch = 1.0 if sine_pitch > 1.0 else (-1.0 if sine_pitch < -1.0 else sine_pitch)
+            values = (s[0], s[1], s[2], s[7], s[8], s[9],
+                      math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)), math.asin(sine_pitch),
+                      math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+                      s[10], s[11], s[12], t[0] - s[0], t[1] - s[1], t[2] - s[2])
+            for j in range(15):
+                o[j] = _clip1(values[j] * inverse_scale[j])
+
+
+@_jit
+def neighbor_observation(state, alive, k, position_scale, velocity_scale, out):
+    """
+    Per drone the positions and velocities relative to its ``k`` nearest alive other drones, nearest first (ties
+    by index), over the scales and clipped, into ``out[..., 15:15 + 6 k]``; an absent neighbour reads as
+    ``position_scale`` away on every axis and at rest; drones not alive have zeros.
+
+    :param state: (E, N, 13)
+    :param alive: (E, N)
+    :param out: (E, N, 15 + 6 k), float32
+    """
+    n = state.shape[1]
+    distance = np.empty(n)
+    for e in range(state.shape[0]):
+        for i in range(n):
+            o = out[e, i]
+            if not alive[e, i]:
+                for j in range(15, 15 + 6 * k):
+                    o[j] = 0.0
+                continue
+            si = state[e, i]
+            for j in range(n):
+                if j == i or not alive[e, j]:
+                    distance[j] = np.inf
+                else:
+                    sj = state[e, j]
+                    dx, dy, dz = sj[0] - si[0], sj[1] - si[1], sj[2] - si[2]
+                    distance[j] = math.sqrt(dx * dx + dy * dy + dz * dz)
+            for slot in range(k):
+                best, best_distance = -1, np.inf
+                for j in range(n):
+                    if distance[j] < best_distance:
+                        best, best_distance = j, distance[j]
+                base = 15 + 6 * slot
+                if best < 0:
+                    for a in range(3):
+                        o[base + a] = _clip1(1.0)
+                        o[base + 3 + a] = 0.0
+                    continue
+                distance[best] = np.inf  # taken
+                sj = state[e, best]
+                for a in range(3):
+                    o[base + a] = _clip1((sj[a] - si[a]) / position_scale)
+                    o[base + 3 + a] = _clip1((sj[7 + a] - si[7 + a]) / velocity_scale)
+
+
+@_jit
+def step_events(state, targets, alive, pair_rows, pair_cols, collision_distance, arena_half_width, arena_height,
+                lowest, distance, pair_distance, pair_collided, crashed, cos_tilt):
+    """
+    The events of a step: distances to the targets, between the drones of each pair and the sphere collisions of
+    alive pairs; crashes (on the ground, out of the arena, flipped, non-finite state) of alive drones.
+
+    :param lowest: the height below which a drone is on the ground, m
+    :param distance: (E, N) out
+    :param pair_distance: (E, P) out
+    :param pair_collided: (E, P) out: both alive and closer than ``collision_distance``
+    :param crashed: (E, N) out
+    :param cos_tilt: (E, N) out: cosine of the angle between body z and world z
+    """
+    for e in range(state.shape[0]):
+        for i in range(state.shape[1]):
+            s, t = state[e, i], targets[e, i]
+            dx, dy, dz = t[0] - s[0], t[1] - s[1], t[2] - s[2]
+            distance[e, i] = math.sqrt(dx * dx + dy * dy + dz * dz)
+            cos_tilt[e, i] = 1.0 - 2.0 * (s[3] * s[3] + s[4] * s[4])
+            finite = True
+            for j in range(13):
+                finite = finite and math.isfinite(s[j])
+            inside = max(abs(s[0]), abs(s[1])) <= arena_half_width and s[2] <= arena_height
+            flying = s[2] >= lowest and cos_tilt[e, i] >= 0.0
+            crashed[e, i] = alive[e, i] and not (inside and flying and finite)
+        for p in range(len(pair_rows)):
+            a, b = state[e, pair_rows[p]], state[e, pair_cols[p]]
+            dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+            pair_distance[e, p] = math.sqrt(dx * dx + dy * dy + dz * dz)
+            pair_collided[e, p] = (alive[e, pair_rows[p]] and alive[e, pair_cols[p]]
+                                   and pair_distance[e, p] < collision_distance)
