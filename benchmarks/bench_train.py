@@ -4,9 +4,10 @@ Every run trains from scratch with the same settings (SB3's PPO defaults, 8 envs
 one torch thread; runs are interleaved (each repeat runs every configuration once) and the table reports the
 median steps/s and its ratio to PPO's median for the same k. ``--env toy`` (default) is the PyBullet-free k-agent
 env, nearly free to step, so the table shows the algorithms' own cost; ``--env quad`` is
-``quad_envs/MultiQuadNav-v0`` with k drones. Writes ``benchmarks/results/bench_train_<env>.json``.
+``quad_envs/MultiQuadNav-v0`` with k drones (DummyVecEnv over the Bullet env), ``--env batched`` the same env
+batched (``vectorization_mode="vector_entry_point"``). Writes ``benchmarks/results/bench_train_<env>.json``.
 
-    python benchmarks/bench_train.py [--env toy] [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384] [--logging]
+    python benchmarks/bench_train.py [--env toy|quad|batched] [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384] [--logging]
 """
 
 import argparse
@@ -24,9 +25,10 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
 
-from quad_envs import MultiQuadNavEnv
+import quad_envs  # noqa: F401  (registers the ids)
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
 from sb3_multicritic.common.callbacks import FleetMetricsCallback
+from sb3_multicritic.common.vec_env import make_vec_env_from_id
 
 ALGOS = {
     "PPO (SB3)": (PPO, {}),
@@ -44,7 +46,8 @@ def make_env(name: str, n_agents: int, seed: int):
     """The toy env with ``n_agents`` agents, or the quadcopter navigation env with as many drones."""
     if name == "toy":
         return make_vec_env(MultiAgentGoalEnv, n_envs=N_ENVS, seed=seed, env_kwargs=dict(n_agents=n_agents))
-    return make_vec_env(MultiQuadNavEnv, n_envs=N_ENVS, seed=seed, env_kwargs=dict(n_drones=n_agents))
+    mode = "vector_entry_point" if name == "batched" else "sync"
+    return make_vec_env_from_id("quad_envs/MultiQuadNav-v0", N_ENVS, seed, dict(n_drones=n_agents), mode)
 
 
 def steps_per_second(
@@ -67,7 +70,7 @@ def steps_per_second(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env", choices=["toy", "quad"], default="toy")
+    parser.add_argument("--env", choices=["toy", "quad", "batched"], default="toy")
     parser.add_argument("--agents", type=int, nargs="+", default=[2, 4, 8, 14])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--timesteps", type=int, default=16384)

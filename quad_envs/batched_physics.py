@@ -55,17 +55,18 @@ def _body_wrench(s, r, f0, f1, f2, f3, wind, drag, allocation):
 def _integrate(s, r, wrench, mass, ix, iy, iz, gravity, dt):
     """One Bullet step of one free body: ``s`` (13,) updated in place; ``r`` its rotation at the step's start."""
     fx, fy, fz, tx, ty, tz = wrench
-    s[7] += dt * (r[0] * fx + r[1] * fy + r[2] * fz) / mass
-    s[8] += dt * (r[3] * fx + r[4] * fy + r[5] * fz) / mass
-    s[9] += dt * ((r[6] * fx + r[7] * fy + r[8] * fz) / mass - gravity)
+    step = dt / mass
+    s[7] += step * (r[0] * fx + r[1] * fy + r[2] * fz)
+    s[8] += step * (r[3] * fx + r[4] * fy + r[5] * fz)
+    s[9] += step * (r[6] * fx + r[7] * fy + r[8] * fz) - dt * gravity
     # Angular: in the body frame, w_b = R^T w; w += dt R I^-1 (tau_b - w_b x I w_b).
     wx, wy, wz = s[10], s[11], s[12]
     bx = r[0] * wx + r[3] * wy + r[6] * wz
     by = r[1] * wx + r[4] * wy + r[7] * wz
     bz = r[2] * wx + r[5] * wy + r[8] * wz
-    dx = dt * (tx - (by * iz * bz - bz * iy * by)) / ix
-    dy = dt * (ty - (bz * ix * bx - bx * iz * bz)) / iy
-    dz = dt * (tz - (bx * iy * by - by * ix * bx)) / iz
+    dx = (dt / ix) * (tx - (by * iz * bz - bz * iy * by))  # dt / i: loop invariants, hoisted by the compiler
+    dy = (dt / iy) * (ty - (bz * ix * bx - bx * iz * bz))
+    dz = (dt / iz) * (tz - (bx * iy * by - by * ix * bx))
     wx += r[0] * dx + r[1] * dy + r[2] * dz
     wy += r[3] * dx + r[4] * dy + r[5] * dz
     wz += r[6] * dx + r[7] * dy + r[8] * dz
@@ -77,18 +78,27 @@ def _integrate(s, r, wrench, mass, ix, iy, iz, gravity, dt):
     angle = math.sqrt(wx * wx + wy * wy + wz * wz)
     if angle * dt > _QUARTER_PI:
         angle = _QUARTER_PI / dt
+    half = 0.5 * angle * dt
     if angle < 0.001:
         scale = 0.5 * dt - dt * dt * dt * 0.020833333333 * angle * angle
+    elif half < 0.03:  # sin(h) / h by its series, exact in double precision here and cheaper than the library call
+        h2 = half * half
+        scale = 0.5 * dt * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0)))
     else:
-        scale = math.sin(0.5 * angle * dt) / angle
-    ux, uy, uz, uw = wx * scale, wy * scale, wz * scale, math.cos(0.5 * angle * dt)
+        scale = math.sin(half) / angle
+    if half < 0.03:  # cos(h) likewise
+        h2 = half * half
+        cos_half = 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0 * (1.0 - h2 / 30.0 * (1.0 - h2 / 56.0)))
+    else:
+        cos_half = math.cos(half)
+    ux, uy, uz, uw = wx * scale, wy * scale, wz * scale, cos_half
     x, y, z, w = s[3], s[4], s[5], s[6]
     nx = uw * x + ux * w + uy * z - uz * y
     ny = uw * y - ux * z + uy * w + uz * x
     nz = uw * z + ux * y - uy * x + uz * w
     nw = uw * w - ux * x - uy * y - uz * z
-    norm = math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
-    s[3], s[4], s[5], s[6] = nx / norm, ny / norm, nz / norm, nw / norm
+    inverse_norm = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
+    s[3], s[4], s[5], s[6] = nx * inverse_norm, ny * inverse_norm, nz * inverse_norm, nw * inverse_norm
 
 
 @_jit

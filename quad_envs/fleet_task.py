@@ -182,19 +182,21 @@ class FleetTask:
         """(E, N) the sum over the pairs each drone is in of a pair quantity (E, P)."""
         return pair_values @ self._incidence
 
-    def observation(self) -> np.ndarray:
+    def observation(self, envs: np.ndarray | None = None) -> np.ndarray:
         """
-        (E, N, D) float32: per drone position, velocity, roll/pitch/yaw, angular rate and vector to its target,
-        scaled and clipped (:func:`~quad_envs.task_kernels.own_observation`), in the first 15 of the D values a
-        drone has in the observation space.
+        (E, N, D) float32 (or of the envs ``envs`` only): per drone position, velocity, roll/pitch/yaw, angular rate
+        and vector to its target, scaled and clipped (:func:`~quad_envs.task_kernels.own_observation`), in the first
+        15 of the D values a drone has in the observation space.
         """
-        out = np.empty((self.n_envs, self.n_drones, self.observation_space.shape[0] // self.n_drones), dtype=np.float32)
-        own_observation(self.state, self.targets, self.alive, self._inverse_obs_scale, out)
+        state, targets, alive = (self.state, self.targets, self.alive) if envs is None else (self.state[envs], self.targets[envs], self.alive[envs])
+        out = np.empty((len(state), self.n_drones, self.observation_space.shape[0] // self.n_drones), dtype=np.float32)
+        own_observation(state, targets, alive, self._inverse_obs_scale, out)
         return out
 
-    def flat_observation(self) -> np.ndarray:
-        """(E, observation size) float32: :meth:`observation` with each env's drones concatenated."""
-        return self.observation().reshape(self.n_envs, -1)
+    def flat_observation(self, envs: np.ndarray | None = None) -> np.ndarray:
+        """(E, observation size) float32 (or of the envs ``envs``): :meth:`observation`, each env's drones concatenated."""
+        obs = self.observation(envs)
+        return obs.reshape(len(obs), -1)
 
     # ------------------------------------------------------------------ episodes
 

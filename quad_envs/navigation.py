@@ -7,7 +7,7 @@ from gymnasium import spaces
 
 from quad_envs.fleet_env import QuadFleetEnv
 from quad_envs.fleet_task import OBS_PER_DRONE, FleetTask
-from quad_envs.task_kernels import neighbor_observation
+from quad_envs.task_kernels import neighbor_observation, separated_points
 
 NEIGHBOR_RANGE = 1.0  # m: the scale of a neighbour's relative position (clipped: further reads as 1 m)
 NEIGHBOR_SPEED = 2.0  # m/s: the scale of a neighbour's relative velocity
@@ -15,22 +15,17 @@ NEIGHBOR_SPEED = 2.0  # m/s: the scale of a neighbour's relative velocity
 
 def draw_separated(rng: np.random.Generator, n: int, low: np.ndarray, high: np.ndarray, separation: float) -> np.ndarray:
     """
-    ``n`` points uniform in the box [low, high] and at least ``separation`` apart (rejection sampling).
+    ``n`` points uniform in the box [low, high] and at least ``separation`` apart (rejection sampling: up to 200
+    candidates per point, :func:`~quad_envs.task_kernels.separated_points`).
 
     :raises ValueError: when the box cannot hold ``n`` points that far apart
     """
-    points = np.empty((0, 3))
-    for _ in range(n):
-        for _attempt in range(200):
-            candidate = rng.uniform(low, high)
-            if len(points) == 0 or np.min(np.linalg.norm(points - candidate, axis=1)) >= separation:
-                points = np.vstack([points, candidate])
-                break
-        else:
-            raise ValueError(
-                f"Cannot place {n} drones at least {separation:.2f} m apart in the box {low.tolist()}..{high.tolist()}: "
-                "enlarge arena_half_width or lower safety_radius"
-            )
+    points = np.empty((n, 3))
+    if not separated_points(rng, n, np.asarray(low, dtype=float), np.asarray(high, dtype=float), float(separation), 200, points):
+        raise ValueError(
+            f"Cannot place {n} drones at least {separation:.2f} m apart in the box {low.tolist()}..{high.tolist()}: "
+            "enlarge arena_half_width or lower safety_radius"
+        )
     return points
 
 
@@ -100,11 +95,12 @@ class NavigationTask(FleetTask):
         when = np.clip(when, 0.0, self.proximity_horizon)[..., None]
         return np.sqrt(((offset + closing * when) ** 2).sum(axis=-1))  # when = 0: the current distance
 
-    def observation(self) -> np.ndarray:
+    def observation(self, envs: np.ndarray | None = None) -> np.ndarray:
         """(E, N, 15 + 6 k): the own state and the relative positions and velocities of the k nearest drones."""
-        out = super().observation()
+        out = super().observation(envs)
         if self.observe_neighbors > 0:
-            neighbor_observation(self.state, self.alive, self.observe_neighbors, NEIGHBOR_RANGE, NEIGHBOR_SPEED, out)
+            state, alive = (self.state, self.alive) if envs is None else (self.state[envs], self.alive[envs])
+            neighbor_observation(state, alive, self.observe_neighbors, NEIGHBOR_RANGE, NEIGHBOR_SPEED, out)
         return out
 
     def scripted_actions(self) -> np.ndarray:

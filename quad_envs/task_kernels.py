@@ -131,3 +131,26 @@ def step_events(state, targets, alive, pair_rows, pair_cols, collision_distance,
             pair_distance[e, p] = math.sqrt(dx * dx + dy * dy + dz * dz)
             pair_collided[e, p] = (alive[e, pair_rows[p]] and alive[e, pair_cols[p]]
                                    and pair_distance[e, p] < collision_distance)
+
+
+@_jit
+def separated_points(rng, n, low, high, separation, attempts, out):
+    """
+    ``n`` points uniform in the box [low, high] and at least ``separation`` apart into ``out`` (n, 3): for each
+    point up to ``attempts`` candidates, drawn from the numpy Generator ``rng`` as ``rng.uniform(low, high)``
+    would draw them (the same stream). Returns False when a point found no place.
+    """
+    for i in range(n):
+        placed = False
+        for _ in range(attempts):
+            x, y, z = rng.uniform(low[0], high[0]), rng.uniform(low[1], high[1]), rng.uniform(low[2], high[2])
+            nearest = np.inf
+            for j in range(i):
+                nearest = min(nearest, (out[j, 0] - x) ** 2 + (out[j, 1] - y) ** 2 + (out[j, 2] - z) ** 2)
+            if i == 0 or math.sqrt(nearest) >= separation:
+                out[i, 0], out[i, 1], out[i, 2] = x, y, z
+                placed = True
+                break
+        if not placed:
+            return False
+    return True

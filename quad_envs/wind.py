@@ -19,7 +19,8 @@ class WindModel:
     - ``"turbulence"``: an Ornstein-Uhlenbeck process per drone and axis (correlation time 0.5 s, standard
       deviation ``strength``, vertical at half the horizontal).
 
-    Env e draws from its own generator ``rngs[e]`` only, in blocks of 240 control steps, so that its wind does not
+    Env e draws from its own generator ``rngs[e]`` only, in blocks of 240 control steps that run on across its
+    episodes (a reset with another generator, i.e. a seeded one, starts a new block), so that its wind does not
     depend on the other envs nor on the order they are stepped in: the same seed gives the same wind in a
     one-env Bullet world and in env e of a batch.
 
@@ -43,13 +44,16 @@ class WindModel:
         block = {"gusts": (_BLOCK, 2), "turbulence": (_BLOCK, n_drones, 3)}.get(mode)
         self._draws = None if block is None else np.zeros((n_envs, *block))
         self._next_draw = np.full(n_envs, _BLOCK)  # index of each env's next draw in its block
+        self._sources: list[np.random.Generator | None] = [None] * n_envs  # the generator each block was drawn from
 
     def reset(self, envs: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
         """Start an episode in the envs ``envs``: a new constant wind, no gusts, turbulence at rest."""
         envs = np.asarray(envs, dtype=int)
         self.velocity[envs] = 0.0
         self._gust_age[envs] = np.inf
-        self._next_draw[envs] = _BLOCK
+        for e, rng in zip(envs, rngs):  # a new generator (a seeded reset) starts a new block; else the block goes on
+            if rng is not self._sources[e]:
+                self._sources[e], self._next_draw[e] = rng, _BLOCK
         if self.mode == "constant":
             for e, rng in zip(envs, rngs):
                 angle = rng.uniform(0.0, 2.0 * np.pi)

@@ -268,3 +268,22 @@ def test_make_vec_env_from_id():
         make_vec_env_from_id("quad_envs/Arm-v0", 2, vectorization_mode="vector_entry_point")
     with pytest.raises(ValueError, match="n_envs must be a positive integer, got 0"):
         make_vec_env_from_id(NAV, 0)
+
+
+def test_compiled_start_sampler_draws_as_numpy_one_candidate_at_a_time():
+    from quad_envs.navigation import draw_separated
+
+    def reference(rng, n, low, high, separation):
+        points = np.empty((0, 3))
+        while len(points) < n:
+            candidate = rng.uniform(low, high)
+            if len(points) == 0 or np.min(np.linalg.norm(points - candidate, axis=1)) >= separation:
+                points = np.vstack([points, candidate])
+        return points
+
+    low, high = np.array([-1.2, -1.2, 0.5]), np.array([1.2, 1.2, 1.5])
+    for seed in range(40):
+        n = (2, 4, 7, 14)[seed % 4]
+        ours, theirs = np.random.default_rng(seed), np.random.default_rng(seed)
+        np.testing.assert_array_equal(draw_separated(ours, n, low, high, 0.5), reference(theirs, n, low, high, 0.5))
+        assert ours.random() == theirs.random()  # and the generator is left where numpy leaves it

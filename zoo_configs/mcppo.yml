@@ -4,8 +4,8 @@
 # normalize, policy_kwargs as a Python expression string). Env defaults: 2 toy agents, 4 drones; other
 # sizes with --env-kwargs n_drones:8 (and --eval-env-kwargs n_drones:8 for -optimize, which rl_zoo3 2.9
 # does not fill from the YAML's env_kwargs).
-# Status: each comment says what the entry reaches, measured; the navigation entry does not reach the bar of
-# the tooling issue yet (90% of 4 drones at target, at most 5% of episodes with a collision).
+# Status: each comment says what the entry reaches, measured. vectorization_mode: vector_entry_point (ours, read by
+# the launcher, the grid and python -m sb3_multicritic) trains on the id's batched env instead of a DummyVecEnv.
 
 # The toy k-agent env (2 agents by default). Measured (seed 0, 50k steps, 1.5 min; 50 deterministic episodes):
 # per-agent returns -4.6 / -4.4 against -32 / -34 for random actions.
@@ -17,7 +17,8 @@ sb3_multicritic/MultiAgentGoal-v0:
   batch_size: 256
   critic: multi
 
-# 4-drone navigation, direction commands: a warm start from the scripted fleet, then PPO. The callback clones
+# 4-drone navigation, direction commands, trained on the batched env (vectorization_mode; evaluated on the Bullet
+# env): a warm start from the scripted fleet, then PPO. The callback clones
 # quad_envs.PotentialFieldPolicy (MultiQuadNavEnv.scripted_action) into the shared actor from 40k expert steps,
 # sets the exploration std to exp(-1) and trains the critics alone for the first 40960 steps; then PPO trains
 # actor and critics on the env's rewards, with the penalty at the closest approach ahead (proximity_horizon) and the
@@ -26,7 +27,9 @@ sb3_multicritic/MultiAgentGoal-v0:
 # 2-core dev machine). Measured with the zoo launcher (seeds 0-3), then python -m sb3_multicritic.evaluation MODEL
 # --env quad_envs/MultiQuadNav-v0 --env-kwargs n_drones:4 observe_neighbors:3 --episodes 100 (deterministic,
 # seeds from 500000): 99.0% of drones at target / 1% of episodes with a collision, 97.5% / 3%, 98.3% / 2%, 98.3% / 2%
-# (aggregated reward 817, 807, 800, 787).
+# (aggregated reward 817, 807, 800, 787). On the batched env (vectorization_mode: vector_entry_point, seeds 0-2,
+# 4.5 min per seed at 870-1010 training steps/s, the update being the bottleneck), evaluated on the Bullet env:
+# 99.0% / 1%, 98.5% / 2%, 98.3% / 2% (docs/results/batched_navigation.json).
 # Without the critics' warm-up (value_warmup_steps 0) PPO's first updates, on untrained critics, cost seed 0 most of
 # the clone's avoidance: 94.3% / 6% (seed 1: 98.0% / 2%); the clone alone (seed 0, no PPO): 100% / 0%.
 # The scripted fleet: 99% / 0% on these episodes; straight flights at full speed: 87% / 19%.
@@ -37,6 +40,7 @@ sb3_multicritic/MultiAgentGoal-v0:
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e5
+  vectorization_mode: vector_entry_point
   policy: 'MlpPolicy'
   policy_kwargs: "dict(shared_actor=True, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
   env_kwargs:
