@@ -24,8 +24,9 @@ from quad_envs.model import QuadrotorModel
 _QUARTER_PI = 0.25 * math.pi  # Bullet's ANGULAR_MOTION_THRESHOLD
 
 
-_jit = nb.njit(cache=True, error_model="numpy")
-_inline = nb.njit(cache=True, error_model="numpy", inline="always")
+_FAST = {"reassoc", "contract", "arcp", "nsz", "afn"}  # no nnan, ninf: non-finite states stay visible
+_jit = nb.njit(cache=True, error_model="numpy", fastmath=_FAST)
+_inline = nb.njit(cache=True, error_model="numpy", inline="always", fastmath=_FAST)
 
 
 @_inline

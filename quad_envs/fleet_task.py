@@ -146,7 +146,7 @@ class FleetTask:
 
         :param previous_distance: (E, N) distances to the targets before the step (``self.distance``: after)
         :param events: ``collided`` and ``crashed``, (E, N) booleans; ``pair_distance``, (E, P) the distances of the
-            pairs ``(self.pair_rows, self.pair_cols)``
+            pairs ``(self.pair_rows, self.pair_cols)``; ``tilt``, (E, N) the angle between body z and world z, rad
         """
         raise NotImplementedError
 
@@ -226,20 +226,23 @@ class FleetTask:
                     shapes = f"({n}, 3)" + (f" or ({self.n_envs}, {n}, 3)" if self.n_envs > 1 else "")
                     raise ValueError(f"options[{key!r}] must be {n} finite positions of shape {shapes}, got {value.shape}")
                 given[key] = np.broadcast_to(value, (self.n_envs, n, 3))
+        present = self.join_steps == 0
         for e, rng in zip(envs, rngs):
             self.starts[e], self.targets[e] = self.draw_starts_and_targets(rng)
             for key, value in given.items():
                 getattr(self, key)[e] = value[e]
-            self.alive[e] = self.join_steps == 0
             for i in range(n):
-                self._place(e, i, self.starts[e, i] if self.alive[e, i] else None)
+                self.physics.place(e, i, self.starts[e, i]) if present[i] else self.physics.park(e, i)
         envs = np.asarray(envs, dtype=int)
+        self.alive[envs] = present
+        self.state[envs] = PARKED_ROW
+        self.state[envs[:, None], np.flatnonzero(present)[None, :], 0:3] = self.starts[envs][:, present]
         self.steps[envs] = 0
         self.wind.reset(envs, rngs)
         mask = np.zeros((self.n_envs, n), dtype=bool)
         mask[envs] = True
         self.controller.reset(self.positions.reshape(-1, 3), mask.reshape(-1))
-        self.distance[envs] = self.target_distance()[envs]
+        self.distance[envs] = np.sqrt(((self.targets[envs] - self.state[envs, :, 0:3]) ** 2).sum(axis=-1))
         self.rotor_thrust[envs] = 0.0
 
     def reset_info(self) -> dict[str, Any]:
@@ -276,9 +279,10 @@ class FleetTask:
             self.rotor_thrust = self.physics.advance_direction(self.state, self.alive, self.controller, wind, self.substeps)
         self.steps += 1
 
-        pair_distance, pair_collided, crashed = self.events()
+        pair_distance, pair_collided, crashed, tilt = self.events()
         collided = (self.per_drone(pair_collided) > 0) & self.alive
-        terms = self.reward_terms(previous_distance, dict(collided=collided, crashed=crashed, pair_distance=pair_distance))
+        events = dict(collided=collided, crashed=crashed, pair_distance=pair_distance, tilt=tilt)
+        terms = self.reward_terms(previous_distance, events)
         if not was_alive.all():
             terms = {name: np.where(was_alive, value, 0.0) for name, value in terms.items()}
         rewards = sum(terms.values(), np.zeros((E, n))).astype(np.float32)
@@ -302,27 +306,28 @@ class FleetTask:
         info["is_success"] = (info["at_target"] | ~self.alive).all(axis=1) & ~collided.any(axis=1) & self.alive.any(axis=1)
         return rewards, terminated, truncated, info
 
-    def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """
         The step's events (:func:`~quad_envs.task_kernels.step_events`), ``self.distance`` updated: the (E, P) pair
         distances, the (E, P) pairs that collided (the sphere model and/or the backend's contacts, both drones
-        alive) and the (E, N) drones that crashed (on the ground, out of the arena, flipped, non-finite state).
+        alive), the (E, N) drones that crashed (on the ground, out of the arena, flipped, non-finite state) and the
+        (E, N) tilts.
         """
         E, n, pairs = self.n_envs, self.n_drones, len(self.pair_rows)
         pair_distance, pair_collided = np.empty((E, pairs)), np.empty((E, pairs), dtype=bool)
-        crashed, cos_tilt = np.empty((E, n), dtype=bool), np.empty((E, n))
+        crashed, tilt = np.empty((E, n), dtype=bool), np.empty((E, n))
         self.distance = np.empty((E, n))  # a new array: the step's info and previous_distance keep theirs
         spheres = 2.0 * self.safety_radius if self.collision_model in ("sphere", "both") else -np.inf
         step_events(self.state, self.targets, self.alive, self.pair_rows, self.pair_cols, spheres, self.arena_half_width,
                     self.arena_height, self.model.collision_radius + 0.02, self.distance, pair_distance, pair_collided,
-                    crashed, cos_tilt)
+                    crashed, tilt)
         if self.collision_model in ("bullet", "both"):
             index = {pair: p for p, pair in enumerate(zip(self.pair_rows.tolist(), self.pair_cols.tolist()))}
             pair_alive = self.pair_alive()
             for e in range(E):
                 for pair in self.physics.contact_pairs(e):
                     pair_collided[e, index[pair]] |= pair_alive[e, index[pair]]
-        return pair_distance, pair_collided, crashed
+        return pair_distance, pair_collided, crashed, tilt
 
     def info(self, rewards, terms, collided, crashed, pair_collided) -> dict[str, Any]:
         """The step's info as arrays with an env axis (E, N, ...)."""

@@ -27,7 +27,7 @@ class HoverTask(FleetTask):
         return {
             "alive": np.ones((self.n_envs, self.n_drones)),
             "position": -2.0 * self.distance,
-            "attitude": -0.5 * self.tilt(),
+            "attitude": -0.5 * events["tilt"],
             "balance": -0.5 * rpm.std(axis=-1) / self.model.hover_rpm,
             "crash": -10.0 * (events["crashed"] | events["collided"]),
         }

@@ -73,7 +73,7 @@ class NavigationTask(FleetTask):
             "proximity": -self.proximity_penalty * self.proximity(events["pair_distance"]),
             "collision": -self.collision_penalty * events["collided"],
             "crash": -10.0 * events["crashed"],
-            "attitude": -0.1 * self.tilt() ** 2,
+            "attitude": -0.1 * events["tilt"] ** 2,
         }
 
     def proximity(self, pair_distance: np.ndarray) -> np.ndarray:

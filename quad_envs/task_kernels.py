@@ -9,7 +9,8 @@ import math
 import numba as nb
 import numpy as np
 
-_jit = nb.njit(cache=True, error_model="numpy")
+_FAST = {"reassoc", "contract", "arcp", "nsz", "afn"}  # no nnan, ninf: a non-finite state stays visible
+_jit = nb.njit(cache=True, error_model="numpy", fastmath=_FAST)
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -101,7 +102,7 @@ def neighbor_observation(state, alive, k, position_scale, velocity_scale, out):
 
 @_jit
 def step_events(state, targets, alive, pair_rows, pair_cols, collision_distance, arena_half_width, arena_height,
-                lowest, distance, pair_distance, pair_collided, crashed, cos_tilt):
+                lowest, distance, pair_distance, pair_collided, crashed, tilt):
     """
     The events of a step: distances to the targets, between the drones of each pair and the sphere collisions of
     alive pairs; crashes (on the ground, out of the arena, flipped, non-finite state) of alive drones.
@@ -111,19 +112,20 @@ def step_events(state, targets, alive, pair_rows, pair_cols, collision_distance,
     :param pair_distance: (E, P) out
     :param pair_collided: (E, P) out: both alive and closer than ``collision_distance``
     :param crashed: (E, N) out
-    :param cos_tilt: (E, N) out: cosine of the angle between body z and world z
+    :param tilt: (E, N) out: the angle between body z and world z, rad
     """
     for e in range(state.shape[0]):
         for i in range(state.shape[1]):
             s, t = state[e, i], targets[e, i]
             dx, dy, dz = t[0] - s[0], t[1] - s[1], t[2] - s[2]
             distance[e, i] = math.sqrt(dx * dx + dy * dy + dz * dz)
-            cos_tilt[e, i] = 1.0 - 2.0 * (s[3] * s[3] + s[4] * s[4])
+            cos_tilt = 1.0 - 2.0 * (s[3] * s[3] + s[4] * s[4])
+            tilt[e, i] = math.acos(min(max(cos_tilt, -1.0), 1.0))
             finite = True
             for j in range(13):
                 finite = finite and math.isfinite(s[j])
             inside = max(abs(s[0]), abs(s[1])) <= arena_half_width and s[2] <= arena_height
-            flying = s[2] >= lowest and cos_tilt[e, i] >= 0.0
+            flying = s[2] >= lowest and cos_tilt >= 0.0
             crashed[e, i] = alive[e, i] and not (inside and flying and finite)
         for p in range(len(pair_rows)):
             a, b = state[e, pair_rows[p]], state[e, pair_cols[p]]
@@ -133,7 +135,7 @@ def step_events(state, targets, alive, pair_rows, pair_cols, collision_distance,
                                    and pair_distance[e, p] < collision_distance)
 
 
-@_jit
+@nb.njit(cache=True, error_model="numpy")  # exact arithmetic: its decisions must be numpy's
 def separated_points(rng, n, low, high, separation, attempts, out):
     """
     ``n`` points uniform in the box [low, high] and at least ``separation`` apart into ``out`` (n, 3): for each

@@ -1,5 +1,6 @@
 """Wind: none, constant, gusts and turbulence over an env axis, each env drawing from its own random generator."""
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -45,6 +46,7 @@ class WindModel:
         self._draws = None if block is None else np.zeros((n_envs, *block))
         self._next_draw = np.full(n_envs, _BLOCK)  # index of each env's next draw in its block
         self._sources: list[np.random.Generator | None] = [None] * n_envs  # the generator each block was drawn from
+        self._envs = np.arange(n_envs)
 
     def reset(self, envs: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
         """Start an episode in the envs ``envs``: a new constant wind, no gusts, turbulence at rest."""
@@ -74,7 +76,7 @@ class WindModel:
             else:
                 self._draws[e] = rngs[e].standard_normal((_BLOCK, self.n_drones, 3))
             self._next_draw[e] = 0
-        draw = self._draws[np.arange(self.n_envs), self._next_draw]
+        draw = self._draws[self._envs, self._next_draw]
         self._next_draw += 1
         if self.mode == "gusts":
             arrives = np.flatnonzero(draw[:, 0] < 0.5 * dt)
@@ -89,6 +91,8 @@ class WindModel:
             weight = np.where(blowing, np.sin(np.pi * np.where(blowing, self._gust_age, 0.0)), 0.0)
             self.velocity[:] = np.einsum("eg,egk->ek", weight, self._gust_peak)[:, None, :]
         else:
-            decay = np.exp(-dt / self.correlation_time)
-            self.velocity = decay * self.velocity + draw * (self._turbulence_scale * np.sqrt(1.0 - decay * decay))
+            decay = math.exp(-dt / self.correlation_time)
+            draw *= self._turbulence_scale * math.sqrt(1.0 - decay * decay)
+            self.velocity *= decay
+            self.velocity += draw
         return self.velocity
