@@ -150,6 +150,16 @@ class FleetTask:
         """
         raise NotImplementedError
 
+    def rewards(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """
+        The step's reward terms (:meth:`reward_terms`, zero for drones not alive) and their sum per drone, (E, N)
+        float32; a task may compute both at once instead.
+        """
+        terms = self.reward_terms(previous_distance, events)
+        if not self.alive.all():
+            terms = {name: np.where(self.alive, value, 0.0) for name, value in terms.items()}
+        return terms, sum(terms.values(), np.zeros((self.n_envs, self.n_drones))).astype(np.float32)
+
     # ------------------------------------------------------------------ state
 
     @property
@@ -267,7 +277,6 @@ class FleetTask:
             raise ValueError(f"action contains NaN or inf: {action.tolist() if action.size <= 64 else 'at ' + str(np.argwhere(~np.isfinite(action))[0])}")
         commands = np.clip(action, -1.0, 1.0).reshape(E, n, self.action_dim)
         previous_distance = self.distance
-        was_alive = self.alive.copy()
 
         wind = self.wind.step(1.0 / self.control_hz, rngs)
         if self.action_model == "motor":
@@ -279,13 +288,9 @@ class FleetTask:
             self.rotor_thrust = self.physics.advance_direction(self.state, self.alive, self.controller, wind, self.substeps)
         self.steps += 1
 
-        pair_distance, pair_collided, crashed, tilt = self.events()
-        collided = (self.per_drone(pair_collided) > 0) & self.alive
+        pair_distance, pair_collided, collided, crashed, tilt = self.events()
         events = dict(collided=collided, crashed=crashed, pair_distance=pair_distance, tilt=tilt)
-        terms = self.reward_terms(previous_distance, events)
-        if not was_alive.all():
-            terms = {name: np.where(was_alive, value, 0.0) for name, value in terms.items()}
-        rewards = sum(terms.values(), np.zeros((E, n))).astype(np.float32)
+        terms, rewards = self.rewards(previous_distance, events)
 
         if self.collision_mode == "end":
             terminated = (collided | crashed).any(axis=1)
@@ -306,28 +311,29 @@ class FleetTask:
         info["is_success"] = (info["at_target"] | ~self.alive).all(axis=1) & ~collided.any(axis=1) & self.alive.any(axis=1)
         return rewards, terminated, truncated, info
 
-    def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """
         The step's events (:func:`~quad_envs.task_kernels.step_events`), ``self.distance`` updated: the (E, P) pair
         distances, the (E, P) pairs that collided (the sphere model and/or the backend's contacts, both drones
-        alive), the (E, N) drones that crashed (on the ground, out of the arena, flipped, non-finite state) and the
-        (E, N) tilts.
+        alive) and the (E, N) drones in them, the (E, N) drones that crashed (on the ground, out of the arena,
+        flipped, non-finite state) and the (E, N) tilts.
         """
         E, n, pairs = self.n_envs, self.n_drones, len(self.pair_rows)
         pair_distance, pair_collided = np.empty((E, pairs)), np.empty((E, pairs), dtype=bool)
-        crashed, tilt = np.empty((E, n), dtype=bool), np.empty((E, n))
+        collided, crashed, tilt = np.empty((E, n), dtype=bool), np.empty((E, n), dtype=bool), np.empty((E, n))
         self.distance = np.empty((E, n))  # a new array: the step's info and previous_distance keep theirs
         spheres = 2.0 * self.safety_radius if self.collision_model in ("sphere", "both") else -np.inf
         step_events(self.state, self.targets, self.alive, self.pair_rows, self.pair_cols, spheres, self.arena_half_width,
                     self.arena_height, self.model.collision_radius + 0.02, self.distance, pair_distance, pair_collided,
-                    crashed, tilt)
+                    collided, crashed, tilt)
         if self.collision_model in ("bullet", "both"):
             index = {pair: p for p, pair in enumerate(zip(self.pair_rows.tolist(), self.pair_cols.tolist()))}
             pair_alive = self.pair_alive()
             for e in range(E):
                 for pair in self.physics.contact_pairs(e):
                     pair_collided[e, index[pair]] |= pair_alive[e, index[pair]]
-        return pair_distance, pair_collided, crashed, tilt
+            collided = self.per_drone(pair_collided) > 0
+        return pair_distance, pair_collided, collided, crashed, tilt
 
     def info(self, rewards, terms, collided, crashed, pair_collided) -> dict[str, Any]:
         """The step's info as arrays with an env axis (E, N, ...)."""

@@ -7,7 +7,7 @@ from gymnasium import spaces
 
 from quad_envs.fleet_env import QuadFleetEnv
 from quad_envs.fleet_task import OBS_PER_DRONE, FleetTask
-from quad_envs.task_kernels import neighbor_observation, separated_points
+from quad_envs.task_kernels import NAVIGATION_TERMS, navigation_rewards, neighbor_observation, separated_points
 
 NEIGHBOR_RANGE = 1.0  # m: the scale of a neighbour's relative position (clipped: further reads as 1 m)
 NEIGHBOR_SPEED = 2.0  # m/s: the scale of a neighbour's relative velocity
@@ -65,35 +65,14 @@ class NavigationTask(FleetTask):
             targets = low + high - starts  # the starts mirrored through the centre of the box
         return starts, targets
 
-    def reward_terms(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> dict[str, Any]:
-        current = self.distance
-        return {
-            "progress": 10.0 * (previous_distance - current),
-            "target": (current < self.target_radius).astype(float),
-            "proximity": -self.proximity_penalty * self.proximity(events["pair_distance"]),
-            "collision": -self.collision_penalty * events["collided"],
-            "crash": -10.0 * events["crashed"],
-            "attitude": -0.1 * events["tilt"] ** 2,
-        }
-
-    def proximity(self, pair_distance: np.ndarray) -> np.ndarray:
-        """(E, N) per drone, the sum over the other alive drones of their depth in its proximity zone, each in [0, 1]."""
-        if self.proximity_penalty == 0 or self.n_drones == 1:
-            return np.zeros((self.n_envs, self.n_drones))
-        if self.proximity_horizon > 0:
-            pair_distance = self.closest_approach()
-        pair_depth = np.clip(1.0 - (pair_distance - 2.0 * self.safety_radius) / self.proximity_margin, 0.0, 1.0)
-        return self.per_drone(pair_depth * self.pair_alive())
-
-    def closest_approach(self) -> np.ndarray:
-        """(E, P) per pair, the least distance within the next ``proximity_horizon`` s if both kept their velocities."""
-        rows, cols = self.pair_rows, self.pair_cols
-        offset = self.positions[:, cols] - self.positions[:, rows]
-        closing = self.velocities[:, cols] - self.velocities[:, rows]
-        speed_squared = (closing**2).sum(axis=-1)
-        when = -(offset * closing).sum(axis=-1) / np.where(speed_squared > 0, speed_squared, 1.0)
-        when = np.clip(when, 0.0, self.proximity_horizon)[..., None]
-        return np.sqrt(((offset + closing * when) ** 2).sum(axis=-1))  # when = 0: the current distance
+    def rewards(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """The reward terms and their sums, at once (:func:`~quad_envs.task_kernels.navigation_rewards`)."""
+        terms, rewards = np.empty((len(NAVIGATION_TERMS), self.n_envs, self.n_drones)), np.empty((self.n_envs, self.n_drones), np.float32)
+        navigation_rewards(self.state, self.alive, previous_distance, self.distance, self.pair_rows, self.pair_cols,
+                           events["pair_distance"], events["collided"], events["crashed"], events["tilt"], self.target_radius,
+                           2.0 * self.safety_radius, self.proximity_margin, self.proximity_penalty, self.proximity_horizon,
+                           self.collision_penalty, terms, rewards)
+        return dict(zip(NAVIGATION_TERMS, terms)), rewards
 
     def observation(self, envs: np.ndarray | None = None) -> np.ndarray:
         """(E, N, 15 + 6 k): the own state and the relative positions and velocities of the k nearest drones."""

@@ -102,7 +102,7 @@ def neighbor_observation(state, alive, k, position_scale, velocity_scale, out):
 
 @_jit
 def step_events(state, targets, alive, pair_rows, pair_cols, collision_distance, arena_half_width, arena_height,
-                lowest, distance, pair_distance, pair_collided, crashed, tilt):
+                lowest, distance, pair_distance, pair_collided, collided, crashed, tilt):
     """
     The events of a step: distances to the targets, between the drones of each pair and the sphere collisions of
     alive pairs; crashes (on the ground, out of the arena, flipped, non-finite state) of alive drones.
@@ -111,6 +111,7 @@ def step_events(state, targets, alive, pair_rows, pair_cols, collision_distance,
     :param distance: (E, N) out
     :param pair_distance: (E, P) out
     :param pair_collided: (E, P) out: both alive and closer than ``collision_distance``
+    :param collided: (E, N) out: in a pair that collided
     :param crashed: (E, N) out
     :param tilt: (E, N) out: the angle between body z and world z, rad
     """
@@ -127,12 +128,15 @@ def step_events(state, targets, alive, pair_rows, pair_cols, collision_distance,
             inside = max(abs(s[0]), abs(s[1])) <= arena_half_width and s[2] <= arena_height
             flying = s[2] >= lowest and cos_tilt >= 0.0
             crashed[e, i] = alive[e, i] and not (inside and flying and finite)
+            collided[e, i] = False
         for p in range(len(pair_rows)):
-            a, b = state[e, pair_rows[p]], state[e, pair_cols[p]]
+            i, j = pair_rows[p], pair_cols[p]
+            a, b = state[e, i], state[e, j]
             dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
             pair_distance[e, p] = math.sqrt(dx * dx + dy * dy + dz * dz)
-            pair_collided[e, p] = (alive[e, pair_rows[p]] and alive[e, pair_cols[p]]
-                                   and pair_distance[e, p] < collision_distance)
+            pair_collided[e, p] = alive[e, i] and alive[e, j] and pair_distance[e, p] < collision_distance
+            if pair_collided[e, p]:
+                collided[e, i] = collided[e, j] = True
 
 
 @nb.njit(cache=True, error_model="numpy")  # exact arithmetic: its decisions must be numpy's
@@ -156,3 +160,58 @@ def separated_points(rng, n, low, high, separation, attempts, out):
         if not placed:
             return False
     return True
+
+
+#: The reward terms of the navigation task, in the order of :func:`navigation_rewards`' ``terms``.
+NAVIGATION_TERMS = ("progress", "target", "proximity", "collision", "crash", "attitude")
+
+
+@_jit
+def navigation_rewards(state, alive, previous_distance, distance, pair_rows, pair_cols, pair_distance, collided, crashed,
+                       tilt, target_radius, collision_distance, proximity_margin, proximity_penalty, proximity_horizon,
+                       collision_penalty, terms, rewards):
+    """
+    The navigation task's reward terms (see :class:`quad_envs.MultiQuadNavEnv`) of every alive drone, zero for
+    the others, and their sum.
+
+    :param terms: (6, E, N) out, in the order of :data:`NAVIGATION_TERMS`
+    :param rewards: (E, N) float32 out, the sum of the terms
+    """
+    n_envs, n = alive.shape
+    for e in range(n_envs):
+        for i in range(n):
+            terms[2, e, i] = 0.0
+        if proximity_penalty > 0.0:
+            for p in range(len(pair_rows)):
+                a, b = pair_rows[p], pair_cols[p]
+                if not (alive[e, a] and alive[e, b]):
+                    continue
+                gap = pair_distance[e, p]
+                if proximity_horizon > 0.0:  # the closest approach ahead if both kept their velocities
+                    sa, sb = state[e, a], state[e, b]
+                    ox, oy, oz = sb[0] - sa[0], sb[1] - sa[1], sb[2] - sa[2]
+                    cx, cy, cz = sb[7] - sa[7], sb[8] - sa[8], sb[9] - sa[9]
+                    speed_squared = cx * cx + cy * cy + cz * cz
+                    when = -(ox * cx + oy * cy + oz * cz) / (speed_squared if speed_squared > 0.0 else 1.0)
+                    when = min(max(when, 0.0), proximity_horizon)
+                    ox, oy, oz = ox + cx * when, oy + cy * when, oz + cz * when
+                    gap = math.sqrt(ox * ox + oy * oy + oz * oz)
+                depth = min(max(1.0 - (gap - collision_distance) / proximity_margin, 0.0), 1.0)
+                terms[2, e, a] += depth
+                terms[2, e, b] += depth
+        for i in range(n):
+            if not alive[e, i]:
+                for k in range(6):
+                    terms[k, e, i] = 0.0
+                rewards[e, i] = 0.0
+                continue
+            terms[0, e, i] = 10.0 * (previous_distance[e, i] - distance[e, i])
+            terms[1, e, i] = 1.0 if distance[e, i] < target_radius else 0.0
+            terms[2, e, i] *= -proximity_penalty
+            terms[3, e, i] = -collision_penalty if collided[e, i] else 0.0
+            terms[4, e, i] = -10.0 if crashed[e, i] else 0.0
+            terms[5, e, i] = -0.1 * tilt[e, i] * tilt[e, i]
+            total = 0.0
+            for k in range(6):
+                total += terms[k, e, i]
+            rewards[e, i] = total

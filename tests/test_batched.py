@@ -287,3 +287,45 @@ def test_compiled_start_sampler_draws_as_numpy_one_candidate_at_a_time():
         ours, theirs = np.random.default_rng(seed), np.random.default_rng(seed)
         np.testing.assert_array_equal(draw_separated(ours, n, low, high, 0.5), reference(theirs, n, low, high, 0.5))
         assert ours.random() == theirs.random()  # and the generator is left where numpy leaves it
+
+
+@pytest.mark.parametrize("horizon", [0.0, 0.6])
+def test_compiled_navigation_rewards_equal_their_numpy_reference(horizon):
+    """The reward terms of a step against the formulas written with numpy, on a fleet with a removed drone."""
+    env = make_batched(num_envs=3, n_drones=5, collision_mode="remove", proximity_horizon=horizon, proximity_penalty=2.0)
+    env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        _, _, _, _, info = env.step(rng.uniform(-1, 1, (3, 15)).astype(np.float32))
+    task = env.unwrapped.task
+    previous = task.distance.copy()
+    for e, (i, j, gap) in enumerate([(0, 1, 0.3), (2, 3, 0.25), (0, 4, 0.35)]):  # pairs inside the proximity zone
+        task.state[e, j, 0:3] = task.state[e, i, 0:3] + [gap, 0.0, 0.0]
+        task.alive[e, [i, j]] = True
+    pair_distance, pair_collided, collided, crashed, tilt = task.events()
+    np.testing.assert_array_equal(collided, (task.per_drone(pair_collided) > 0) & task.alive)
+    events = dict(collided=collided, crashed=crashed, pair_distance=pair_distance, tilt=tilt)
+    task.alive[1, 1] = False  # a removed drone: its terms are zero, and it counts in no pair
+    terms, rewards = task.rewards(previous, events)
+
+    rows, cols, alive = task.pair_rows, task.pair_cols, task.alive
+    gap = pair_distance
+    if horizon > 0:
+        offset = task.positions[:, cols] - task.positions[:, rows]
+        closing = task.velocities[:, cols] - task.velocities[:, rows]
+        speed = (closing**2).sum(axis=-1)
+        when = np.clip(-(offset * closing).sum(axis=-1) / np.where(speed > 0, speed, 1.0), 0.0, horizon)[..., None]
+        gap = np.sqrt(((offset + closing * when) ** 2).sum(axis=-1))
+    depth = np.clip(1.0 - (gap - 2.0 * task.safety_radius) / task.proximity_margin, 0.0, 1.0) * task.pair_alive()
+    expected = {
+        "progress": 10.0 * (previous - task.distance),
+        "target": (task.distance < task.target_radius).astype(float),
+        "proximity": -task.proximity_penalty * (depth @ task._incidence),
+        "collision": -task.collision_penalty * collided,
+        "crash": -10.0 * crashed,
+        "attitude": -0.1 * task.tilt() ** 2,
+    }
+    assert np.any(expected["proximity"] < 0)  # the case is not trivial
+    for name, value in expected.items():
+        np.testing.assert_allclose(terms[name], np.where(alive, value, 0.0), rtol=1e-12, atol=1e-12, err_msg=name)
+    np.testing.assert_allclose(rewards, sum(np.where(alive, v, 0.0) for v in expected.values()), rtol=1e-6, atol=1e-6)
