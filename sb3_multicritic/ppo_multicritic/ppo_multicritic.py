@@ -69,6 +69,20 @@ def _env_attribute(env: VecEnv, name: str) -> Any:
     return env.get_attr(name, indices=[0])[0] if env.has_attr(name) else None
 
 
+def _reset_infos(venv: VecEnv) -> list[dict[str, Any]]:
+    """The infos of the envs' last resets: ``VecEnv.reset_infos``, empty for a VecEnv that keeps none."""
+    infos = getattr(venv, "reset_infos", None)
+    return list(infos) if infos is not None and len(infos) == venv.num_envs else [{} for _ in range(venv.num_envs)]
+
+
+def _evaluate_distribution(policy: BasePolicy, obs: th.Tensor) -> tuple[Distribution, th.Tensor]:
+    """The action distribution and the values of ``obs``: one pass for a MultiCriticPolicy, SB3's public methods
+    (features twice) for another ActorCriticPolicy."""
+    if isinstance(policy, MultiCriticPolicy):
+        return policy.evaluate_distribution(obs)
+    return policy.get_distribution(obs), policy.predict_values(obs)  # type: ignore[attr-defined]
+
+
 class MultiCriticPPO(PPO):
     """
     Proximal Policy Optimization with one critic per reward component (multi-critic policy optimization).
@@ -203,7 +217,14 @@ class MultiCriticPPO(PPO):
                 f"got {self.action_space} with use_sde={self.use_sde}"
             )
 
-        self.policy_kwargs = {**self.policy_kwargs, "critic": self.critic, "n_critics": self.n_critics}
+        if issubclass(self.policy_class, MultiCriticPolicy):
+            self.policy_kwargs = {**self.policy_kwargs, "critic": self.critic, "n_critics": self.n_critics}
+        elif self.critic != "single":
+            raise TypeError(
+                f"critic={self.critic!r} needs a policy with one value output per reward component, a MultiCriticPolicy "
+                f"(MlpPolicy, CnnPolicy, MultiInputPolicy or a subclass); {self.policy_class.__name__} has one value "
+                "output: subclass MultiCriticPolicy, or use critic='single'"
+            )
         if self.rollout_buffer_class is None:
             dict_obs = isinstance(self.observation_space, spaces.Dict)
             self.rollout_buffer_class = MultiCriticDictRolloutBuffer if dict_obs else MultiCriticRolloutBuffer
@@ -238,22 +259,26 @@ class MultiCriticPPO(PPO):
             )
 
     def _infer_n_critics(self, env: VecEnv) -> int:
-        """The number of reward components: the env's ``reward_space``, else the first step's info."""
+        """
+        The number of reward components: the env's ``reward_space``; else, for ``critic="single"``, 1 (pass
+        ``n_critics`` to log the components of a vector reported in info without a ``reward_space``), and for
+        hybrid and multi the length of the first step's reward vector.
+        """
         reward_space = _env_attribute(env, "reward_space")
         if reward_space is not None:
             return int(np.prod(reward_space.shape))
+        if self.critic == "single":
+            return 1
         # Probe one step. The seeds of env and action space are (re)applied afterwards by set_random_seed,
         # and learn() starts with a reset, so the probe leaves no trace in a seeded run.
         env.reset()
         actions = np.stack([self.action_space.sample() for _ in range(env.num_envs)])
         infos = env.step(actions)[3]
-        vector = find_reward_vector(infos[0], self.reward_key)
+        vector = find_reward_vector(infos[0], self.reward_key) if len(infos) else None
         if vector is None:
-            if self.critic == "single":
-                return 1
             raise ValueError(
                 f"critic={self.critic!r} needs a reward vector: the env declares no reward_space and its first step's "
-                f"info has neither {self.reward_key!r} nor 'vector_reward' (info keys: {sorted(infos[0])})."
+                f"info has neither {self.reward_key!r} nor 'vector_reward' (info keys: {sorted(infos[0]) if len(infos) else 'no infos'})."
             )
         return int(vector.size)
 
@@ -295,6 +320,11 @@ class MultiCriticPPO(PPO):
         super().set_env(env, force_reset=force_reset)
         self._check_env_reward_scaling(self.env)  # type: ignore[arg-type]
         self._last_alive = None
+
+    def _maybe_recommend_cpu(self, mlp_class_name: str = "MultiCriticPolicy") -> None:
+        """SB3's hint to train an MLP policy on the CPU, for this algorithm's MlpPolicy (and SB3's)."""
+        name = "ActorCriticPolicy" if self.policy_class.__name__ == "ActorCriticPolicy" else mlp_class_name
+        super()._maybe_recommend_cpu(name)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_last_alive", "_episode_vector_returns", "_dim_group_th"]
@@ -352,7 +382,7 @@ class MultiCriticPPO(PPO):
         while isinstance(venv, VecEnvWrapper):
             venv = venv.venv
         k = int(self.n_critics)  # type: ignore[arg-type]
-        self._last_alive = alive_from_infos([info or {} for info in venv.reset_infos], k)  # type: ignore[union-attr]
+        self._last_alive = alive_from_infos([info or {} for info in _reset_infos(venv)], k)
         self._episode_vector_returns = np.zeros((self.n_envs, k), dtype=np.float64)
 
     def _setup_learn(self, total_timesteps: int, callback: Any = None, reset_num_timesteps: bool = True, *args: Any, **kwargs: Any):
@@ -394,10 +424,14 @@ class MultiCriticPPO(PPO):
 
             with th.no_grad():
                 obs_tensor = obs_as_tensor(self._last_obs, self.device)  # type: ignore[arg-type]
-                distribution, values = self.policy.evaluate_distribution(obs_tensor)
-                actions = distribution.get_actions()
-                alive_tensor = None if self._last_alive.all() else th.as_tensor(self._last_alive, dtype=th.float32, device=self.device)
-                log_probs = self._log_prob_units(distribution, actions, alive_tensor)
+                if isinstance(self.policy, MultiCriticPolicy):
+                    distribution, values = self.policy.evaluate_distribution(obs_tensor)
+                    actions = distribution.get_actions()
+                    alive_tensor = None if self._last_alive.all() else th.as_tensor(self._last_alive, dtype=th.float32, device=self.device)
+                    log_probs = self._log_prob_units(distribution, actions, alive_tensor)
+                else:  # a plain ActorCriticPolicy (critic="single"): its forward(), as SB3's PPO calls it
+                    actions, values, log_probs = self.policy(obs_tensor)
+                    log_probs = log_probs.reshape(-1, 1)
             actions = actions.cpu().numpy().reshape((-1, *self.action_space.shape))  # type: ignore[misc]
 
             clipped_actions = actions
@@ -417,6 +451,8 @@ class MultiCriticPPO(PPO):
 
             self._update_info_buffer(infos, dones)
             n_steps += 1
+            if len(infos) != env.num_envs:  # a VecEnv may return no infos: nothing to read from them
+                infos = [{} for _ in range(env.num_envs)]
 
             if isinstance(self.action_space, spaces.Discrete):
                 actions = actions.reshape(-1, 1)
@@ -481,8 +517,9 @@ class MultiCriticPPO(PPO):
         while isinstance(venv, VecEnvWrapper):
             venv = venv.venv
         next_alive = info_alive.copy()
+        reset_infos = _reset_infos(venv)
         for idx in np.flatnonzero(dones):
-            next_alive[idx] = alive_from_info(venv.reset_infos[idx] or {}, info_alive.shape[1])
+            next_alive[idx] = alive_from_info(reset_infos[idx] or {}, info_alive.shape[1])
         return next_alive
 
     def _track_episodes(self, vectors: np.ndarray | None, dones: np.ndarray) -> None:
@@ -529,7 +566,7 @@ class MultiCriticPPO(PPO):
             actions = rollout_data.actions.long().flatten()
         alive = rollout_data.alive if use_masks else None
 
-        distribution, values = self.policy.evaluate_distribution(rollout_data.observations)
+        distribution, values = _evaluate_distribution(self.policy, rollout_data.observations)
         log_prob = self._log_prob_units(distribution, actions, alive)
         entropy = distribution.entropy()
         advantages, unit_mask = self._policy_advantages(rollout_data.advantages, alive)
