@@ -108,20 +108,14 @@ class BulletFleet:
         state[active] = flat
         return state
 
-    def contacts(self) -> tuple[set[tuple[int, int]], set[int]]:
-        """
-        Bullet's contacts of the last step.
-
-        :return: the drone pairs (i < j) in contact, and the drones touching the ground
-        """
-        pairs, grounded = set(), set()
+    def contacts(self) -> set[tuple[int, int]]:
+        """The drone pairs (i < j) in contact after the last step (Bullet's contact points)."""
+        pairs = set()
         for contact in p.getContactPoints(physicsClientId=self.client):
             a, b = self._index.get(contact[1]), self._index.get(contact[2])
             if a is not None and b is not None:
                 pairs.add((min(a, b), max(a, b)))
-            elif a is not None or b is not None:
-                grounded.add(a if a is not None else b)
-        return pairs, grounded
+        return pairs
 
     def close(self) -> None:
         """Disconnect the client."""
@@ -154,7 +148,7 @@ class BulletPhysics:
         self.fleet.park(i)
 
     def contact_pairs(self, e: int) -> set[tuple[int, int]]:
-        return self.fleet.contacts()[0]
+        return self.fleet.contacts()
 
     def body_wrench(self, state: np.ndarray, rotor_thrust: np.ndarray, wind: np.ndarray, rot: np.ndarray) -> tuple[list, list]:
         """

@@ -304,7 +304,8 @@ class MultiCriticPPO(PPO):
             if self.ratio != "joint":
                 raise ValueError(
                     f"The action has {n_dims} dimensions, which cannot be split equally among {k} components: "
-                    f"pass action_groups (the dimensions of each component, summing to {n_dims})"
+                    f"pass action_groups (the dimensions of each component, summing to {n_dims}), or ratio='joint' when "
+                    "the components share the action (objectives of one agent rather than agents)"
                 )
             return  # joint ratio over an action that is not split per component
         groups = self.action_groups
