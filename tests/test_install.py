@@ -1,5 +1,6 @@
 """A regular (non-editable) install: the package and its shipped zoo_configs/ work away from the repository."""
 
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -16,8 +17,13 @@ def test_a_regular_install_finds_the_shipped_configs(tmp_path):
     site = Path(sysconfig.get_path("purelib", vars={"base": str(venv), "platbase": str(venv)}))
     site.mkdir(parents=True, exist_ok=True)
     (site / "test_dependencies.pth").write_text(sysconfig.get_path("purelib") + "\n")
-    install = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation", "--prefix", str(venv)]
-    subprocess.run([*install, str(REPO)], check=True, capture_output=True, timeout=600)
+    # A copy of the sources (the build writes beside them); --ignore-installed keeps pip from uninstalling the test
+    # environment's own install of the project.
+    source = tmp_path / "source"
+    shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(".*", "build", "*.egg-info", "__pycache__", "logs", "runs"))
+    install = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation", "--ignore-installed",
+               "--prefix", str(venv)]
+    subprocess.run([*install, str(source)], check=True, capture_output=True, timeout=600)
     python = venv / "bin" / "python"
     script = "import sb3_multicritic, sb3_multicritic.zoo as z; print(sb3_multicritic.__file__); print(z.default_config('mcppo'))"
     where = subprocess.run([str(python), "-c", script], cwd=tmp_path, check=True, capture_output=True, text=True).stdout.split()

@@ -56,18 +56,25 @@ class GymnasiumVecEnv(VecEnv):
     def _split_infos(self, infos: dict[str, Any]) -> list[dict[str, Any]]:
         """One info dict per env from the vector env's dict of arrays (Gymnasium's ``_key`` masks honoured)."""
         n = self.num_envs
-        per_env: list[dict[str, Any]] = [{} for _ in range(n)]
+        keys, columns, masked = [], [], []
         for key, value in infos.items():
             if key.startswith("_") or key in ("final_obs", "final_info"):
                 continue
-            mask = infos.get(f"_{key}")
             if isinstance(value, dict):
                 rows = self._split_infos(value)
             elif isinstance(value, np.ndarray) and value.ndim > 0 and len(value) == n:
                 rows = list(value)
             else:
                 rows = [value] * n
-            for i in range(n) if mask is None else np.flatnonzero(mask):
+            mask = infos.get(f"_{key}")
+            if mask is None:
+                keys.append(key)
+                columns.append(rows)
+            else:
+                masked.append((key, rows, np.flatnonzero(mask)))
+        per_env = [dict(zip(keys, row)) for row in zip(*columns)] if keys else [{} for _ in range(n)]
+        for key, rows, where in masked:
+            for i in where:
                 per_env[i][key] = rows[i]
         return per_env
 
