@@ -36,8 +36,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path, default=Path("runs/mcppo_nav4"))
     args = parser.parse_args(argv)
-    if args.expert_steps is not None and args.expert_steps < 1:
-        parser.error(f"--expert-steps must be a positive number of steps, got {args.expert_steps}")
+    for flag, value in (("--timesteps", args.timesteps), ("--n-envs", args.n_envs), ("--n-drones", args.n_drones),
+                        ("--expert-steps", args.expert_steps)):
+        if value is not None and value < 1:
+            parser.error(f"{flag} must be a positive integer, got {value}")
     th.set_num_threads(1)
     console = Console()
 

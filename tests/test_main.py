@@ -22,3 +22,13 @@ def test_main_trains_saves_and_replays(tmp_path):
     assert model.n_steps == 512 and model.gamma == 0.99 and model.policy.shared_actor  # the shipped zoo_configs/mcppo.yml entry
     assert model.policy.log_std.detach().numpy() == pytest.approx(-1.0, abs=0.05)  # the entry's warm start, then 512 PPO steps
     assert not (tmp_path / "checkpoint.zip").exists()
+
+
+@pytest.mark.parametrize("flag", ["--timesteps", "--n-envs", "--n-drones", "--expert-steps"])
+@pytest.mark.parametrize("value", ["0", "-5"])
+def test_main_refuses_counts_below_one_before_any_work(tmp_path, capsys, flag, value):
+    with pytest.raises(SystemExit) as exit_info:
+        main([flag, value, "--output", str(tmp_path / "out")])
+    assert exit_info.value.code == 2
+    assert f"{flag} must be a positive integer, got {value}" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # nothing written
