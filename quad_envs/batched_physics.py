@@ -176,6 +176,9 @@ class BatchedPhysics:
     def park(self, e: int, i: int) -> None:
         """Nothing to do: a drone that is not alive is not integrated."""
 
+    def place_fleets(self, envs: np.ndarray, starts: np.ndarray, present: np.ndarray) -> None:
+        """Nothing to do (the task sets the state)."""
+
     def contact_pairs(self, e: int) -> set[tuple[int, int]]:
         raise NotImplementedError("the batched physics has no contacts: collision_model='sphere' only")
 

@@ -68,12 +68,12 @@ class VelocityController:
         self.force = np.zeros((n_drones, 3))
         self.attitude = np.tile(np.eye(3), (n_drones, 1, 1))
 
-    def reset(self, positions: np.ndarray, mask: np.ndarray | None = None) -> None:
-        """Set the reference positions of (the masked) drones to their current positions."""
-        if mask is None:
+    def reset(self, positions: np.ndarray, drones: np.ndarray | None = None) -> None:
+        """Set the reference positions of the drones ``drones`` (a mask or indices; None: all) to their current positions."""
+        if drones is None:
             self.reference = positions.copy()
         else:
-            self.reference[mask] = positions[mask]
+            self.reference[drones] = positions[drones]
 
     def plan(self, command: np.ndarray, dt: float, pos: np.ndarray, vel: np.ndarray) -> None:
         """

@@ -39,7 +39,7 @@ class FleetTask:
 
     :param n_envs: number of envs (1 for the Bullet env)
     :param physics: the backend that moves the drones, with ``place(e, i, position)``, ``park(e, i)``,
-        ``advance_motor``, ``advance_direction`` and ``contact_pairs(e)`` (see :class:`quad_envs.bullet.BulletPhysics`)
+        ``place_fleets(envs, starts, present)``, ``advance_motor``, ``advance_direction`` and ``contact_pairs(e)`` (see :class:`quad_envs.bullet.BulletPhysics`)
     """
 
     model = QuadrotorModel()
@@ -241,17 +241,17 @@ class FleetTask:
             self.starts[e], self.targets[e] = self.draw_starts_and_targets(rng)
             for key, value in given.items():
                 getattr(self, key)[e] = value[e]
-            for i in range(n):
-                self.physics.place(e, i, self.starts[e, i]) if present[i] else self.physics.park(e, i)
         envs = np.asarray(envs, dtype=int)
+        self.physics.place_fleets(envs, self.starts, present)
         self.alive[envs] = present
         self.state[envs] = PARKED_ROW
-        self.state[envs[:, None], np.flatnonzero(present)[None, :], 0:3] = self.starts[envs][:, present]
+        if present.all():
+            self.state[envs, :, 0:3] = self.starts[envs]
+        else:
+            self.state[envs[:, None], np.flatnonzero(present)[None, :], 0:3] = self.starts[envs][:, present]
         self.steps[envs] = 0
         self.wind.reset(envs, rngs)
-        mask = np.zeros((self.n_envs, n), dtype=bool)
-        mask[envs] = True
-        self.controller.reset(self.positions.reshape(-1, 3), mask.reshape(-1))
+        self.controller.reset(self.positions.reshape(-1, 3), (envs[:, None] * n + np.arange(n)).reshape(-1))
         self.distance[envs] = np.sqrt(((self.targets[envs] - self.state[envs, :, 0:3]) ** 2).sum(axis=-1))
         self.rotor_thrust[envs] = 0.0
 

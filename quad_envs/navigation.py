@@ -11,22 +11,34 @@ from quad_envs.task_kernels import NAVIGATION_TERMS, navigation_rewards, neighbo
 
 NEIGHBOR_RANGE = 1.0  # m: the scale of a neighbour's relative position (clipped: further reads as 1 m)
 NEIGHBOR_SPEED = 2.0  # m/s: the scale of a neighbour's relative velocity
+_ATTEMPTS = 200  # candidates per point before a start or target draw gives up
 
 
 def draw_separated(rng: np.random.Generator, n: int, low: np.ndarray, high: np.ndarray, separation: float) -> np.ndarray:
     """
     ``n`` points uniform in the box [low, high] and at least ``separation`` apart (rejection sampling: up to 200
-    candidates per point, :func:`~quad_envs.task_kernels.separated_points`).
+    candidates per point, :func:`~quad_envs.task_kernels.separated_points`). The points and the generator's state
+    afterwards are those of drawing one candidate at a time with ``rng.uniform(low, high)``: a block of draws is
+    taken at once, then the generator is set back and takes just the draws used.
 
     :raises ValueError: when the box cannot hold ``n`` points that far apart
     """
     points = np.empty((n, 3))
-    if not separated_points(rng, n, np.asarray(low, dtype=float), np.asarray(high, dtype=float), float(separation), 200, points):
-        raise ValueError(
-            f"Cannot place {n} drones at least {separation:.2f} m apart in the box {low.tolist()}..{high.tolist()}: "
-            "enlarge arena_half_width or lower safety_radius"
-        )
-    return points
+    low, high, bit_generator = np.asarray(low, dtype=float), np.asarray(high, dtype=float), rng.bit_generator
+    size, most = 3 * (n + 8), 3 * n * _ATTEMPTS
+    while True:
+        saved = bit_generator.state
+        used = separated_points(rng.random(size), n, low, high, float(separation), _ATTEMPTS, points)
+        if used == -2:
+            raise ValueError(
+                f"Cannot place {n} drones at least {separation:.2f} m apart in the box {low.tolist()}..{high.tolist()}: "
+                "enlarge arena_half_width or lower safety_radius"
+            )
+        bit_generator.state = saved
+        if used >= 0:
+            rng.random(used)
+            return points
+        size = min(4 * size, most)  # the block ran out: again from the same state with a larger one
 
 
 class NavigationTask(FleetTask):

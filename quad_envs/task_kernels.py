@@ -139,17 +139,26 @@ def step_events(state, targets, alive, pair_rows, pair_cols, collision_distance,
                 collided[e, i] = collided[e, j] = True
 
 
-@nb.njit(cache=True, error_model="numpy")  # exact arithmetic: its decisions must be numpy's
-def separated_points(rng, n, low, high, separation, attempts, out):
+@nb.njit(cache=True, error_model="numpy")  # exact arithmetic: the points equal numpy's rng.uniform(low, high)
+def separated_points(uniforms, n, low, high, separation, attempts, out):
     """
-    ``n`` points uniform in the box [low, high] and at least ``separation`` apart into ``out`` (n, 3): for each
-    point up to ``attempts`` candidates, drawn from the numpy Generator ``rng`` as ``rng.uniform(low, high)``
-    would draw them (the same stream). Returns False when a point found no place.
+    ``n`` points uniform in the box [low, high] and at least ``separation`` apart into ``out`` (n, 3), from a stream
+    of uniform draws in [0, 1) (``Generator.random``), three per candidate, mapped as ``rng.uniform(low, high)``
+    maps them: each point is the first candidate at least ``separation`` from the points before it, up to
+    ``attempts`` candidates per point.
+
+    :return: the number of draws used; -1 when ``uniforms`` ran out first, -2 when a point found no place
     """
+    used = 0
     for i in range(n):
         placed = False
         for _ in range(attempts):
-            x, y, z = rng.uniform(low[0], high[0]), rng.uniform(low[1], high[1]), rng.uniform(low[2], high[2])
+            if used + 3 > len(uniforms):
+                return -1
+            x = low[0] + (high[0] - low[0]) * uniforms[used]
+            y = low[1] + (high[1] - low[1]) * uniforms[used + 1]
+            z = low[2] + (high[2] - low[2]) * uniforms[used + 2]
+            used += 3
             nearest = np.inf
             for j in range(i):
                 nearest = min(nearest, (out[j, 0] - x) ** 2 + (out[j, 1] - y) ** 2 + (out[j, 2] - z) ** 2)
@@ -158,8 +167,8 @@ def separated_points(rng, n, low, high, separation, attempts, out):
                 placed = True
                 break
         if not placed:
-            return False
-    return True
+            return -2
+    return used
 
 
 #: The reward terms of the navigation task, in the order of :func:`navigation_rewards`' ``terms``.

@@ -3,6 +3,7 @@
 import math
 from collections.abc import Sequence
 
+import numba as nb
 import numpy as np
 
 WIND_MODES = ("none", "constant", "gusts", "turbulence")
@@ -76,6 +77,10 @@ class WindModel:
             else:
                 self._draws[e] = rngs[e].standard_normal((_BLOCK, self.n_drones, 3))
             self._next_draw[e] = 0
+        if self.mode == "turbulence":
+            decay = math.exp(-dt / self.correlation_time)
+            _turbulence_step(self.velocity, self._draws, self._next_draw, decay, self._turbulence_scale * math.sqrt(1.0 - decay * decay))
+            return self.velocity
         draw = self._draws[self._envs, self._next_draw]
         self._next_draw += 1
         if self.mode == "gusts":
@@ -90,9 +95,16 @@ class WindModel:
             blowing = np.isfinite(self._gust_age)
             weight = np.where(blowing, np.sin(np.pi * np.where(blowing, self._gust_age, 0.0)), 0.0)
             self.velocity[:] = np.einsum("eg,egk->ek", weight, self._gust_peak)[:, None, :]
-        else:
-            decay = math.exp(-dt / self.correlation_time)
-            draw *= self._turbulence_scale * math.sqrt(1.0 - decay * decay)
-            self.velocity *= decay
-            self.velocity += draw
         return self.velocity
+
+
+@nb.njit(cache=True)
+def _turbulence_step(velocity, draws, next_draw, decay, scale):
+    """The turbulence's step in every env: ``velocity = decay velocity + scale draw``, each env's next draw of its block."""
+    n_envs, n_drones = velocity.shape[0], velocity.shape[1]
+    for e in range(n_envs):
+        draw = draws[e, next_draw[e]]
+        for i in range(n_drones):
+            for k in range(3):
+                velocity[e, i, k] = velocity[e, i, k] * decay + draw[i, k] * scale[k]
+        next_draw[e] += 1
