@@ -1,13 +1,20 @@
-"""Training throughput: SB3 PPO vs MultiCriticPPO (single, hybrid, multi) side by side, for k agents.
+"""Training throughput: SB3 PPO vs MultiCriticPPO (single, hybrid, multi) side by side, for k agents, and each
+configuration's update-only ceiling.
 
-Every run trains from scratch with the same settings (SB3's PPO defaults, 8 envs), in this one process with
-one torch thread; runs are interleaved (each repeat runs every configuration once) and the table reports the
-median steps/s and its ratio to PPO's median for the same k. ``--env toy`` (default) is the PyBullet-free k-agent
-env, nearly free to step, so the table shows the algorithms' own cost; ``--env quad`` is
+Every run trains from scratch with the same settings (SB3's PPO defaults and 8 envs unless given), in this one
+process with one torch thread; runs are interleaved (each repeat runs every configuration once) and the table
+reports the median steps/s and its ratio to PPO's median for the same k. ``--env toy`` (default) is the
+PyBullet-free k-agent env, nearly free to step, so the table shows the algorithms' own cost; ``--env quad`` is
 ``quad_envs/MultiQuadNav-v0`` with k drones (DummyVecEnv over the Bullet env), ``--env batched`` the same env
-batched (``vectorization_mode="vector_entry_point"``). Writes ``benchmarks/results/bench_train_<env>.json``.
+batched (``vectorization_mode="vector_entry_point"``). The ceiling of a run is what its update alone allows:
+after ``learn``, ``train()`` is timed again on the stored rollout (the same networks, minibatches and epochs; no
+env, no collection), and ceiling steps/s = n_steps x n_envs / that time; "of ceiling" is end-to-end / ceiling.
+``--arch`` sets ``net_arch`` (pi and vf) and ``--shared-actor`` the parameter-shared actor of
+:class:`~sb3_multicritic.common.policies.MultiCriticPolicy` (SB3's PPO has neither, so it is left out then).
+Writes ``benchmarks/results/bench_train_<env>.json`` (or ``--output``).
 
-    python benchmarks/bench_train.py [--env toy|quad|batched] [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384] [--logging]
+    python benchmarks/bench_train.py [--env toy|quad|batched] [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384]
+        [--n-envs 8] [--n-steps 2048] [--batch-size 64] [--n-epochs 10] [--arch 64 64] [--shared-actor] [--logging]
 """
 
 import argparse
@@ -28,6 +35,7 @@ from stable_baselines3.common.logger import configure
 import quad_envs  # noqa: F401  (registers the ids)
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
 from sb3_multicritic.common.callbacks import FleetMetricsCallback
+from sb3_multicritic.common.runtime import configure_cpu_training
 from sb3_multicritic.common.vec_env import make_vec_env_from_id
 
 ALGOS = {
@@ -38,24 +46,20 @@ ALGOS = {
 }
 #: With --logging: "multi" again with a CSV logger and FleetMetricsCallback, to measure what logging costs.
 LOGGED = "multi + CSV log + FleetMetricsCallback"
-SETTINGS = dict(n_steps=2048, batch_size=64, n_epochs=10)  # SB3 PPO defaults
-N_ENVS = 8
-
-
-def make_env(name: str, n_agents: int, seed: int):
+def make_env(name: str, n_agents: int, n_envs: int, seed: int):
     """The toy env with ``n_agents`` agents, or the quadcopter navigation env with as many drones."""
     if name == "toy":
-        return make_vec_env(MultiAgentGoalEnv, n_envs=N_ENVS, seed=seed, env_kwargs=dict(n_agents=n_agents))
+        return make_vec_env(MultiAgentGoalEnv, n_envs=n_envs, seed=seed, env_kwargs=dict(n_agents=n_agents))
     mode = "vector_entry_point" if name == "batched" else "sync"
-    return make_vec_env_from_id("quad_envs/MultiQuadNav-v0", N_ENVS, seed, dict(n_drones=n_agents), mode)
+    return make_vec_env_from_id("quad_envs/MultiQuadNav-v0", n_envs, seed, dict(n_drones=n_agents), mode)
 
 
-def steps_per_second(
-    env_name: str, algo_class, algo_kwargs: dict, n_agents: int, timesteps: int, seed: int, logging: bool = False
-) -> float:
-    """Steps/s of one ``learn(timesteps)`` from a fresh model (model construction excluded)."""
-    env = make_env(env_name, n_agents, seed)
-    model = algo_class("MlpPolicy", env, seed=seed, **SETTINGS, **algo_kwargs)
+def steps_per_second(env_name: str, algo_class, algo_kwargs: dict, settings: dict, n_agents: int, timesteps: int, seed: int,
+                     logging: bool = False) -> tuple[float, float]:
+    """Steps/s of one ``learn(timesteps)`` from a fresh model (model construction excluded), and its update-only ceiling."""
+    settings = dict(settings)
+    env = make_env(env_name, n_agents, settings.pop("n_envs"), seed)
+    model = algo_class("MlpPolicy", env, seed=seed, **settings, **algo_kwargs)
     callback = None
     if logging:
         folder = tempfile.mkdtemp()
@@ -64,8 +68,11 @@ def steps_per_second(
     start = time.perf_counter()
     model.learn(timesteps, callback=callback)
     elapsed = time.perf_counter() - start
+    start = time.perf_counter()
+    model.train()  # the last rollout again: the update alone
+    update = time.perf_counter() - start
     env.close()
-    return model.num_timesteps / elapsed
+    return model.num_timesteps / elapsed, model.n_steps * model.n_envs / update
 
 
 def main() -> None:
@@ -74,47 +81,69 @@ def main() -> None:
     parser.add_argument("--agents", type=int, nargs="+", default=[2, 4, 8, 14])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--timesteps", type=int, default=16384)
+    parser.add_argument("--n-envs", type=int, default=8)
+    parser.add_argument("--n-steps", type=int, default=2048)
+    parser.add_argument("--batch-size", type=int, default=64)
+    parser.add_argument("--n-epochs", type=int, default=10)
+    parser.add_argument("--arch", type=int, nargs="+", default=None, help="hidden layers of actor and critics (default: SB3's [64, 64])")
+    parser.add_argument("--shared-actor", action="store_true", help="MultiCriticPolicy's parameter-shared actor (drops SB3's PPO)")
     parser.add_argument("--logging", action="store_true", help=f"also run {LOGGED!r}")
     parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
     output = args.output or Path(__file__).parent / "results" / f"bench_train_{args.env}.json"
-    th.set_num_threads(1)
+    configure_cpu_training()
+    settings = dict(n_envs=args.n_envs, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.n_epochs)
+    policy_kwargs = {}
+    if args.arch:
+        policy_kwargs["net_arch"] = dict(pi=args.arch, vf=args.arch)
+    if args.shared_actor:
+        policy_kwargs["shared_actor"] = True
 
-    configs = {name: (algo_class, algo_kwargs, False) for name, (algo_class, algo_kwargs) in ALGOS.items()}
+    algos = {name: (cls, dict(kwargs)) for name, (cls, kwargs) in ALGOS.items() if not (args.shared_actor and cls is PPO)}
+    for _, kwargs in algos.values():
+        if policy_kwargs:
+            kwargs["policy_kwargs"] = policy_kwargs
+    configs = {name: (algo_class, algo_kwargs, False) for name, (algo_class, algo_kwargs) in algos.items()}
     if args.logging:
-        configs[LOGGED] = (MultiCriticPPO, dict(critic="multi"), True)
-    samples: dict[tuple[int, str], list[float]] = {(k, name): [] for k in args.agents for name in configs}
+        configs[LOGGED] = (MultiCriticPPO, dict(configs["multi"][1]), True)
+    reference = next(iter(configs))
+    samples: dict[tuple[int, str], list[tuple[float, float]]] = {(k, name): [] for k in args.agents for name in configs}
     for repeat in range(args.repeats):
         for k in args.agents:
             for name, (algo_class, algo_kwargs, logging) in configs.items():
                 samples[(k, name)].append(
-                    steps_per_second(args.env, algo_class, algo_kwargs, k, args.timesteps, seed=repeat, logging=logging)
+                    steps_per_second(args.env, algo_class, algo_kwargs, settings, k, args.timesteps, seed=repeat, logging=logging)
                 )
 
-    table = Table(title=f"Training steps/s, {args.env} env, {N_ENVS} envs, {SETTINGS}, median of {args.repeats}")
+    table = Table(title=f"Training steps/s, {args.env} env, {settings}, {policy_kwargs or 'SB3 default networks'}, median of {args.repeats}")
     table.add_column("k agents", justify="right")
     for name in configs:
         table.add_column(f"{name} steps/s", justify="right")
     for name in list(configs)[1:]:
-        table.add_column(f"{name} / PPO", justify="right")
+        table.add_column(f"{name} / {reference}", justify="right")
+    for name in configs:
+        table.add_column(f"{name} ceiling (of it)", justify="right")
     if args.logging:
         table.add_column("logged / multi", justify="right")
     rows = []
     for k in args.agents:
-        medians = {name: float(np.median(samples[(k, name)])) for name in configs}
-        ratios = {name: medians[name] / medians["PPO (SB3)"] for name in list(configs)[1:]}
-        row = dict(n_agents=k, median_steps_per_s=medians, ratio_to_ppo=ratios, samples={name: samples[(k, name)] for name in configs})
-        cells = [*(f"{medians[name]:,.0f}" for name in configs), *(f"{ratios[name]:.2f}x" for name in ratios)]
+        medians = {name: float(np.median([rate for rate, _ in samples[(k, name)]])) for name in configs}
+        ceilings = {name: float(np.median([ceiling for _, ceiling in samples[(k, name)]])) for name in configs}
+        ratios = {name: medians[name] / medians[reference] for name in list(configs)[1:]}
+        row = dict(n_agents=k, median_steps_per_s=medians, ratio_to=reference, ratios=ratios, update_ceiling_steps_per_s=ceilings,
+                   of_ceiling={name: medians[name] / ceilings[name] for name in configs}, samples={name: samples[(k, name)] for name in configs})
+        cells = [*(f"{medians[name]:,.0f}" for name in configs), *(f"{ratios[name]:.2f}x" for name in ratios),
+                 *(f"{ceilings[name]:,.0f} ({medians[name] / ceilings[name]:.0%})" for name in configs)]
         if args.logging:
             row["logging_ratio"] = medians[LOGGED] / medians["multi"]
             cells.append(f"{row['logging_ratio']:.2f}x")
         rows.append(row)
         table.add_row(str(k), *cells)
-    Console(width=240).print(table)
+    Console(width=300).print(table)
 
     output.parent.mkdir(parents=True, exist_ok=True)
     result = dict(
-        settings=dict(SETTINGS, env=args.env, n_envs=N_ENVS, timesteps=args.timesteps, repeats=args.repeats, torch_threads=1),
+        settings=dict(settings, policy_kwargs=policy_kwargs, env=args.env, timesteps=args.timesteps, repeats=args.repeats, torch_threads=1),
         machine=dict(processor=platform.processor() or platform.machine(), python=platform.python_version(), torch=th.__version__),
         rows=rows,
     )

@@ -8,7 +8,6 @@ import shutil
 from pathlib import Path
 
 import gymnasium as gym
-import torch as th
 from rich.console import Console
 from rich.table import Table
 from stable_baselines3.common.callbacks import CallbackList
@@ -17,6 +16,7 @@ import quad_envs  # noqa: F401  (registers the env ids)
 from sb3_multicritic import MultiCriticPPO, similarity
 from sb3_multicritic.common.callbacks import BehaviorCloningCallback, FleetMetricsCallback
 from sb3_multicritic.common.checkpoints import attempt_logger, discard_checkpoint, save_atomically, train_with_checkpoints
+from sb3_multicritic.common.runtime import configure_cpu_training
 from sb3_multicritic.common.vec_env import make_vec_env_from_id
 from sb3_multicritic.experiments.grid import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
 from sb3_multicritic.experiments.report import progress_rows
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> None:
                         ("--expert-steps", args.expert_steps)):
         if value is not None and value < 1:
             parser.error(f"{flag} must be a positive integer, got {value}")
-    th.set_num_threads(1)
+    configure_cpu_training()
     console = Console()
 
     hyperparams = zoo_hyperparams(ENV_ID)

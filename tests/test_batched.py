@@ -4,9 +4,10 @@ import gymnasium as gym
 import numpy as np
 import pybullet as p
 import pytest
+import torch as th
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.vec_env import VecNormalize
+from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
 
 from quad_envs import ACTION_MODELS, WIND_MODES, QuadrotorModel
 from quad_envs.batched_physics import BatchedPhysics
@@ -225,6 +226,64 @@ def test_adapter_equals_dummy_vec_env_over_bullet():
                 np.testing.assert_allclose(info["terminal_observation"], info_d["terminal_observation"], atol=1e-6)
                 assert info["episode_vector"]["r"].sum() == pytest.approx(info_d["episode"]["r"], abs=1e-4)
     assert ended == 6  # two episodes of 30 steps in each of the 3 envs
+
+
+def test_adapter_step_arrays_equal_the_per_env_infos():
+    """The arrays a trainer reads in one piece hold what the per-env dicts hold, the final rows at episode ends."""
+    adapter = GymnasiumVecEnv(make_batched(num_envs=4, n_drones=3, collision_mode="remove", action_model="motor", episode_seconds=1.0))
+    adapter.seed(3)
+    adapter.reset()
+    rng, ended, removed = np.random.default_rng(0), 0, 0
+    for _ in range(70):
+        actions = np.stack([_actions("motor", 3, rng) for _ in range(4)])
+        actions[:2, :4] = -1.0  # drone 0 of envs 0 and 1 falls: removed at the ground
+        _, _, dones, infos = adapter.step(actions)
+        assert adapter.step_infos is infos
+        np.testing.assert_array_equal(adapter.step_arrays["reward_vector"], np.stack([info["reward_vector"] for info in infos]))
+        np.testing.assert_array_equal(adapter.step_arrays["alive"], np.stack([info["alive"] for info in infos]))
+        for i in np.flatnonzero(dones):
+            np.testing.assert_array_equal(adapter.reset_arrays["alive"][i], adapter.reset_infos[i]["alive"])
+        ended += dones.sum()
+        removed += (~adapter.step_arrays["alive"]).sum()
+    assert ended >= 8 and removed > 0
+
+
+class InfoCopies(VecEnvWrapper):
+    """Replaces the infos by copies: the trainer must then read the per-env dicts."""
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        return obs, rewards, dones, [dict(info) for info in infos]
+
+
+@pytest.mark.parametrize("critic", ["single", "multi"])
+def test_training_on_the_step_arrays_equals_training_on_the_per_env_infos(critic, monkeypatch):
+    read = {True: 0, False: 0}
+    step_arrays = MultiCriticPPO._step_arrays
+
+    def counted(self, *args):
+        arrays = step_arrays(self, *args)
+        read[bool(arrays) and "alive" in arrays and "reward_vector" in arrays] += 1
+        return arrays
+
+    monkeypatch.setattr(MultiCriticPPO, "_step_arrays", counted)
+
+    def train(wrap):  # random rotor commands: drones fall and are removed, the alive masks matter
+        venv = GymnasiumVecEnv(make_batched(num_envs=4, n_drones=3, collision_mode="remove", action_model="motor", episode_seconds=1.0))
+        model = MultiCriticPPO("MlpPolicy", InfoCopies(venv) if wrap else venv, critic=critic, n_steps=40, batch_size=80, n_epochs=2, seed=0)
+        model.learn(320)
+        return model
+
+    fast = train(False)
+    assert read == {True: 80, False: 0} and not fast.rollout_buffer.all_alive
+    slow = train(True)
+    assert read == {True: 80, False: 80}
+    for a, b in zip(fast.policy.parameters(), slow.policy.parameters(), strict=True):
+        th.testing.assert_close(a, b, atol=0, rtol=0)
+    np.testing.assert_array_equal(np.stack(fast.ep_vector_buffer), np.stack(slow.ep_vector_buffer))
 
 
 def test_adapter_reaches_the_envs_state_and_the_expert():

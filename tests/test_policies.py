@@ -37,6 +37,37 @@ def test_ensemble_critic_equals_independent_mlps(net_arch):
     assert last.norm().item() == pytest.approx(1.0, rel=1e-5)
 
 
+@pytest.mark.parametrize("net_arch", [[16, 8], []])
+def test_ensemble_critic_gradients_equal_those_of_independent_linear_modules(net_arch):
+    """The batched ensemble against k nn.Linear stacks run one by one: values and every gradient within 1e-6."""
+    th.manual_seed(0)
+    ensemble = EnsembleCritic(4, 7, net_arch, nn.Tanh)
+    reference = []
+    for member in range(4):
+        modules = []
+        for weight, bias in ensemble.member_layers(member):
+            linear = nn.Linear(*weight.shape)
+            with th.no_grad():
+                linear.weight.copy_(weight.T)
+                linear.bias.copy_(bias)
+            modules += [linear, nn.Tanh()]
+        reference.append(nn.Sequential(*modules[:-1]))
+    features, returns = th.randn(33, 7), th.randn(33, 4)
+    mask = (th.rand(33, 4) > 0.3).float()  # per-critic alive masks, as the value loss applies them
+    values = ensemble(features)
+    ((values - returns) ** 2 * mask).sum().backward()
+    expected = th.cat([critic(features) for critic in reference], dim=1)
+    ((expected - returns) ** 2 * mask).sum().backward()
+    th.testing.assert_close(values, expected, atol=1e-6, rtol=1e-6)
+    for member, critic in enumerate(reference):
+        linears = [module for module in critic if isinstance(module, nn.Linear)]
+        grads = [(w.grad[member], b.grad[member, 0]) for w, b in zip(ensemble.weights, ensemble.biases)]
+        grads.append((ensemble.output_weight.grad[member].unsqueeze(1), ensemble.output_bias.grad[member : member + 1]))
+        for linear, (weight_grad, bias_grad) in zip(linears, grads, strict=True):
+            th.testing.assert_close(weight_grad, linear.weight.grad.T, atol=1e-6, rtol=1e-6)
+            th.testing.assert_close(bias_grad, linear.bias.grad, atol=1e-6, rtol=1e-6)
+
+
 def member_grad_norms(ensemble: EnsembleCritic, member: int) -> list[float]:
     """Gradient norm of each layer's weight of one member of the ensemble."""
     return [

@@ -29,9 +29,9 @@ class EnsembleCritic(nn.Module):
     """
     ``n_critics`` MLP value networks with the same architecture, evaluated as one batched ensemble.
 
-    Hidden layers are stacked ``(n_critics, h_in, h_out)`` weights, one ``baddbmm`` each (the shared input is
-    broadcast, not copied); the output layer, one value per member, is a multiply-and-sum. A forward pass costs
-    one set of kernels whatever ``n_critics`` is, instead of a Python loop over modules.
+    Every layer is stacked ``(n_critics, h_in, h_out)`` weights (the output layer's ``(n_critics, h)``), one
+    ``baddbmm`` each (the shared input is broadcast, not copied). A forward pass costs one set of kernels whatever
+    ``n_critics`` is, instead of a Python loop over modules.
 
     :param n_critics: number of value networks
     :param input_dim: size of the (shared) input features
@@ -91,8 +91,10 @@ class EnsembleCritic(nn.Module):
         hidden = features.expand(self.n_critics, *features.shape)  # (k, batch, input_dim), a view
         for weight, bias in zip(self.weights, self.biases):
             hidden = self.activation(th.baddbmm(bias, hidden, weight))
-        values = (hidden * self.output_weight.unsqueeze(1)).sum(dim=-1)  # (k, batch)
-        return values.transpose(0, 1) + self.output_bias
+        # The output layer as one more batched product: (k, batch, h) @ (k, h, 1); a broadcast multiply and sum
+        # costs more, forward and backward.
+        values = th.baddbmm(self.output_bias.view(-1, 1, 1), hidden, self.output_weight.unsqueeze(2))  # (k, batch, 1)
+        return values.squeeze(2).transpose(0, 1)
 
 
 class CriticList(nn.Module):

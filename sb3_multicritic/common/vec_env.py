@@ -32,9 +32,18 @@ class GymnasiumVecEnv(VecEnv):
     - ``get_attr`` and ``env_method`` reach the vector env: a value (or a method's result) with one row per env is
       taken at each env's row, anything else is the same for every env.
 
+    Besides the per-env dicts, :attr:`step_arrays` holds the last step's per-agent info arrays in one piece (the
+    ``reward_key`` vectors and ``alive``, (n_envs, n_agents), the ended envs' rows their last step's), and
+    :attr:`reset_arrays` those of the envs' current episodes' first infos: a trainer reads them instead of
+    parsing one dict per env (:class:`~sb3_multicritic.MultiCriticPPO` does, when the infos it got are
+    :attr:`step_infos`, i.e. no wrapper replaced them).
+
     :param vector_env: the Gymnasium vector env
     :param reward_key: info key of the reward vector, whose episode return goes to ``info["episode_vector"]``
     """
+
+    #: The per-agent info keys kept as arrays (besides ``reward_key``).
+    array_keys = ("alive",)
 
     def __init__(self, vector_env: gym.vector.VectorEnv, reward_key: str = "reward_vector"):
         mode = vector_env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
@@ -52,6 +61,18 @@ class GymnasiumVecEnv(VecEnv):
         self._episode_vectors: np.ndarray | None = None
         self._episode_lengths = np.zeros(self.num_envs, dtype=int)
         self._start_time = time.time()
+        self.step_infos: list[dict[str, Any]] | None = None
+        self.step_arrays: dict[str, np.ndarray] = {}
+        self.reset_arrays: dict[str, np.ndarray] = {}
+
+    def _agent_arrays(self, infos: dict[str, Any]) -> dict[str, np.ndarray]:
+        """The per-agent arrays (one row per env) of a vector env's infos, among ``reward_key`` and :attr:`array_keys`."""
+        arrays = {}
+        for key in (self.reward_key, *self.array_keys):
+            value = infos.get(key)
+            if isinstance(value, np.ndarray) and value.ndim == 2 and len(value) == self.num_envs and f"_{key}" not in infos:
+                arrays[key] = value
+        return arrays
 
     def _split_infos(self, infos: dict[str, Any]) -> list[dict[str, Any]]:
         """One info dict per env from the vector env's dict of arrays (Gymnasium's ``_key`` masks honoured)."""
@@ -83,6 +104,8 @@ class GymnasiumVecEnv(VecEnv):
         options = self._options[0] if self._options[0] else None
         obs, infos = self.vector_env.reset(seed=seeds, options=options)
         self.reset_infos = self._split_infos(infos)
+        self.reset_arrays = self._agent_arrays(infos)
+        self.step_infos, self.step_arrays = None, {}
         self._reset_seeds()
         self._reset_options()
         self._episode_returns[:] = 0.0
@@ -97,16 +120,32 @@ class GymnasiumVecEnv(VecEnv):
         obs, rewards, terminated, truncated, infos = self.vector_env.step(self._actions)
         dones = np.logical_or(terminated, truncated)
         per_env = self._split_infos(infos)
+        arrays = self._agent_arrays(infos)
         if dones.any():  # the ended envs' rows are their next episode's reset; the step's are the final info
-            final = self._split_infos(infos.get("final_info", {}))
-            for i in np.flatnonzero(dones):
+            final_info = infos.get("final_info", {})
+            final = self._split_infos(final_info)
+            ended = np.flatnonzero(dones)
+            for i in ended:
                 self.reset_infos[i], per_env[i] = per_env[i], final[i]
+            final_arrays = self._agent_arrays(final_info)
+            for key, value in arrays.items():
+                row_of = self.reset_arrays.get(key)
+                if row_of is None or row_of.shape != value.shape:
+                    row_of = self.reset_arrays[key] = value.copy()
+                row_of[ended] = value[ended]
+                if key in final_arrays:
+                    arrays[key] = np.where(dones[:, None], final_arrays[key], value)
+                else:
+                    del arrays[key]  # no final value to give: the trainer reads the dicts
+        self.step_infos, self.step_arrays = per_env, arrays
         for i, info in enumerate(per_env):
             info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         self._episode_returns += rewards
         self._episode_lengths += 1
         if self.reward_key in per_env[0]:
-            vectors = np.array([info[self.reward_key] for info in per_env], dtype=np.float64).reshape(self.num_envs, -1)
+            vectors = np.asarray(arrays[self.reward_key], dtype=np.float64) if self.reward_key in arrays else None
+            if vectors is None:
+                vectors = np.array([info[self.reward_key] for info in per_env], dtype=np.float64).reshape(self.num_envs, -1)
             if self._episode_vectors is None or self._episode_vectors.shape != vectors.shape:
                 self._episode_vectors = np.zeros_like(vectors)
             self._episode_vectors += vectors

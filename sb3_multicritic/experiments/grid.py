@@ -159,10 +159,11 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     from sb3_multicritic import MultiCriticPPO
     from sb3_multicritic.common.callbacks import FleetMetricsCallback
     from sb3_multicritic.common.checkpoints import attempt_logger, save_atomically, train_with_checkpoints
+    from sb3_multicritic.common.runtime import configure_cpu_training
     from sb3_multicritic.common.vec_env import make_vec_env_from_id
     from sb3_multicritic.evaluation import evaluate
 
-    th.set_num_threads(1)
+    configure_cpu_training()
     started = time.perf_counter()
     _write_json(folder / "config.json", asdict(spec))
     hyperparams = dict(spec.hyperparams)

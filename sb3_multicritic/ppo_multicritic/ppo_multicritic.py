@@ -458,13 +458,14 @@ class MultiCriticPPO(PPO):
             if isinstance(self.action_space, spaces.Discrete):
                 actions = actions.reshape(-1, 1)
 
+            arrays = self._step_arrays(env, infos, k)
             if self.critic == "single":
                 step_rewards = np.array(rewards).reshape(-1, 1)
-                vectors = self._optional_reward_vectors(infos)
+                vectors = arrays[self.reward_key] if arrays and self.reward_key in arrays else self._optional_reward_vectors(infos)
             else:
-                vectors = reward_vectors_from_infos(infos, self.reward_key, k)
+                vectors = arrays[self.reward_key] if arrays and self.reward_key in arrays else reward_vectors_from_infos(infos, self.reward_key, k)
                 step_rewards = vectors.copy()
-            info_alive = alive_from_infos(infos, k)
+            info_alive = arrays["alive"] if arrays and "alive" in arrays else alive_from_infos(infos, k)
             agent_ended = self._last_alive & ~info_alive
             if self.critic == "single":
                 component_dones = dones.reshape(-1, 1)
@@ -504,6 +505,27 @@ class MultiCriticPPO(PPO):
 
         return True
 
+    def _step_arrays(self, env: VecEnv, infos: list[dict[str, Any]], k: int) -> dict[str, np.ndarray] | None:
+        """
+        The step's reward vectors and alive masks in one piece, when the VecEnv under ``env`` keeps them
+        (:attr:`GymnasiumVecEnv.step_arrays <sb3_multicritic.common.vec_env.GymnasiumVecEnv.step_arrays>`) and no
+        wrapper replaced the infos; only arrays of the expected shape (n_envs, k) with finite values are taken
+        (the per-env path explains anything else). None: read the infos.
+        """
+        venv = env
+        while isinstance(venv, VecEnvWrapper):
+            venv = venv.venv
+        if getattr(venv, "step_infos", None) is not infos:
+            return None
+        arrays = {}
+        vectors = venv.step_arrays.get(self.reward_key)
+        if vectors is not None and vectors.shape == (env.num_envs, k) and np.isfinite(vectors).all():
+            arrays[self.reward_key] = vectors.astype(np.float32)
+        alive = venv.step_arrays.get("alive")
+        if alive is not None and alive.shape == (env.num_envs, k):
+            arrays["alive"] = alive.astype(bool)
+        return arrays
+
     def _optional_reward_vectors(self, infos: list[dict[str, Any]]) -> np.ndarray | None:
         """Reward vectors for logging under ``critic="single"``: None when the env reports none."""
         if find_reward_vector(infos[0], self.reward_key) is None:
@@ -518,6 +540,10 @@ class MultiCriticPPO(PPO):
         while isinstance(venv, VecEnvWrapper):
             venv = venv.venv
         next_alive = info_alive.copy()
+        reset_alive = getattr(venv, "reset_arrays", {}).get("alive")
+        if reset_alive is not None and reset_alive.shape == info_alive.shape:
+            next_alive[dones] = reset_alive[dones]
+            return next_alive
         reset_infos = _reset_infos(venv)
         for idx in np.flatnonzero(dones):
             next_alive[idx] = alive_from_info(reset_infos[idx] or {}, info_alive.shape[1])

@@ -6,6 +6,7 @@ given; ``enjoy`` replays a trained model from the log folder (``--folder``, defa
 
 import sys
 
+from sb3_multicritic.common.runtime import keep_freed_memory
 from sb3_multicritic.zoo import default_config, register, validate_config
 
 COMMANDS = ("train", "enjoy", "optimize")
@@ -24,6 +25,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"usage: python -m sb3_multicritic.zoo {{{','.join(COMMANDS)}}} [rl_zoo3 arguments]; got {argv[:1]}")
     command, args = argv[0], argv[1:]
     register()
+    keep_freed_memory()  # rl_zoo3 sets the torch threads (--num-threads)
     if command in ("train", "optimize"):
         algo = _value(args, ("--algo",), "ppo")
         config = _value(args, ("-conf", "--conf-file"), None)

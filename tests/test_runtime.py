@@ -1,0 +1,33 @@
+"""The process settings of our commands: freed activations are reused, not faulted in again."""
+
+import subprocess
+import sys
+
+import pytest
+
+PROGRAM = """
+import resource, sys, torch as th
+from sb3_multicritic.common.runtime import keep_freed_memory
+applied = keep_freed_memory() if sys.argv[1] == "keep" else None
+def minibatch():  # as an update's activations: twenty 4 MB blocks allocated, first touched, then all freed
+    blocks = [th.ones(1 << 20) for _ in range(20)]
+minibatch()  # the heap grows once
+before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(10):
+    minibatch()
+print(applied, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+def page_faults(mode: str) -> tuple[str, int]:
+    out = subprocess.run([sys.executable, "-c", PROGRAM, mode], capture_output=True, text=True, check=True).stdout.split()
+    return out[0], int(out[1])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_keep_freed_memory_stops_refaulting_freed_blocks():
+    applied, kept = page_faults("keep")
+    _, default = page_faults("default")
+    assert applied == "True"
+    assert default > 10 * 10_000  # glibc gives the freed blocks back: their 20,000 pages are faulted in again each time
+    assert kept < default / 100
