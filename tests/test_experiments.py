@@ -98,6 +98,10 @@ def test_a_failed_run_is_reported_and_the_others_go_on(tmp_path):
     results = run_grid(specs, tmp_path, workers=1)
     assert results[0]["status"] == "failed" and "NoSuchEnv" in (tmp_path / specs[0].name / "error.txt").read_text()
     assert results[1]["status"] == "done"
+    report = write_report(tmp_path, tmp_path / "report").read_text()
+    runs_left_out = report.split("## Runs not in the tables")[1].split("## Tables")[0]
+    assert f"- `{specs[0].name}`: failed: " in runs_left_out and "NoSuchEnv" in runs_left_out
+    assert specs[1].name not in runs_left_out
 
 
 def test_the_env_arguments_and_callbacks_of_a_grid_reach_its_runs_and_its_report(tmp_path):
@@ -165,3 +169,19 @@ def test_multi_vs_single_row_difference_ratio_and_welch_test():
     p_value = stats.ttest_ind([12.0, 14.0, 16.0], [9.0, 10.0, 11.0], equal_var=False).pvalue
     assert f"| E | 2 | 14 | 10 | 4 | 1.40 | {p_value:.3g} |" in table
     assert "| E | 4 | 4 | -3 | 7 | n/a |" in table  # no ratio of a negative mean
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--seeds", "0"], "--seeds must be positive integers, got 0"),
+    (["--timesteps", "-5"], "--timesteps must be positive integers, got -5"),
+    (["--workers", "0"], "--workers must be positive integers, got 0"),
+    (["--n-drones", "2", "0"], "--n-drones must be positive integers, got 0"),
+])
+def test_grid_command_refuses_counts_below_one_before_any_work(tmp_path, capsys, arguments, message):
+    from sb3_multicritic.experiments.__main__ import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "--root", str(tmp_path / "grid"), *arguments])
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1].endswith(message)
+    assert not (tmp_path / "grid").exists()

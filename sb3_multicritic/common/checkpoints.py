@@ -19,19 +19,32 @@ def save_atomically(model: BaseAlgorithm, path: str | Path) -> Path:
     """
     path = Path(path).with_suffix(".zip")
     path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_name(f".{path.stem}.tmp.zip")
+    mine = f"{os.getpid()}.tmp"  # this process's temporary files: two processes saving the same path write apart
+    temporary, stats_tmp = path.with_name(f".{path.stem}.{mine}.zip"), path.with_name(f".{path.stem}_vecnormalize.{mine}.pkl")
     try:
         model.save(temporary)
         os.replace(temporary, path)
         vec_normalize = model.get_vec_normalize_env()
         if vec_normalize is not None:
-            stats, stats_tmp = vecnormalize_path(path), path.with_name(f".{path.stem}_vecnormalize.tmp.pkl")
             vec_normalize.save(str(stats_tmp))
-            os.replace(stats_tmp, stats)
+            os.replace(stats_tmp, vecnormalize_path(path))
     finally:
-        for leftover in path.parent.glob(f".{path.stem}*.tmp.*"):
-            leftover.unlink()
+        temporary.unlink(missing_ok=True)
+        stats_tmp.unlink(missing_ok=True)
     return path
+
+
+def remove_temporary_files(folder: str | Path) -> list[Path]:
+    """
+    Remove the temporary files that processes killed in the middle of :func:`save_atomically` left in ``folder``;
+    call it only where no other process is saving there (e.g. holding the folder's run lock).
+
+    :return: the files removed
+    """
+    leftovers = [path for path in Path(folder).glob(".*.tmp*") if path.is_file()]
+    for path in leftovers:
+        path.unlink(missing_ok=True)
+    return leftovers
 
 
 def vecnormalize_path(model_path: str | Path) -> Path:

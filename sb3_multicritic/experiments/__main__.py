@@ -17,7 +17,8 @@ from sb3_multicritic.experiments.report import write_report
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m sb3_multicritic.experiments", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="run the grid (complete runs are skipped, interrupted ones resume)")
     run.add_argument("--profile", choices=sorted(PROFILES), default="quick")
@@ -35,6 +36,12 @@ def main(argv: list[str] | None = None) -> None:
     report.add_argument("--root", type=Path, required=True)
     report.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
+    if args.command == "run":
+        for flag, values in (("--seeds", [args.seeds]), ("--timesteps", [args.timesteps]), ("--workers", [args.workers]),
+                             ("--n-drones", args.n_drones or [])):
+            bad = [value for value in values if value is not None and value < 1]
+            if bad:
+                parser.error(f"{flag} must be positive integers, got {bad[0]}")
     console = Console()
 
     if args.command == "report":
@@ -47,15 +54,20 @@ def main(argv: list[str] | None = None) -> None:
     specs = grid(**settings, from_scratch=args.from_scratch)
     origin = f"{args.profile} profile" + (f", overriding {', '.join(overrides)}" if overrides else "")
     console.print(f"{len(specs)} runs of {settings['timesteps']:,} steps ({origin}) in {args.root}, {args.backend} backend")
-    results = run_grid(specs, args.root, backend=args.backend, workers=args.workers, ray_address=args.ray_address)
+    try:
+        results = run_grid(specs, args.root, backend=args.backend, workers=args.workers, ray_address=args.ray_address)
+    except KeyboardInterrupt:
+        console.print(f"interrupted: complete runs are kept in {args.root}; the same command again resumes the others "
+                      "from their last checkpoints")
+        raise SystemExit(130) from None
     table = Table(title="grid")
     for column in ("run", "status"):
         table.add_column(column)
     for result in results:
-        table.add_row(result["name"], result["status"] + (f": {result['error'].splitlines()[-1]}" if result["status"] == "failed" else ""))
+        table.add_row(result["name"], result["status"] + (f": {result['error'].splitlines()[-1]}" if "error" in result else ""))
     console.print(table)
     console.print(dict(Counter(result["status"] for result in results)))
-    if any(result["status"] == "failed" for result in results):
+    if any(result["status"] in ("failed", "busy") for result in results):
         raise SystemExit(1)
 
 

@@ -4,11 +4,18 @@ A run folder holds ``config.json``, ``logs/attempt_<k>/progress.csv`` (one per s
 earlier log), ``checkpoint.zip`` while it trains, and at the end ``model.zip`` and ``metrics.json`` (written last:
 a run with ``metrics.json`` is complete and is skipped; it also records the wall time of the run's last attempt and
 the machine). A failed run leaves ``error.txt`` and the grid goes on.
+
+A process trains a run only while it holds the run's lock (``run.lock``, released by the system when the process
+dies), so no two processes train one run, and a rerun takes over the runs of a killed grid at once. The local
+backend trains each run in a fresh worker process that exits when the runner does (even when the runner is
+killed), and a worker that dies marks its run failed and the grid goes on.
 """
 
 import json
 import os
 import platform
+import signal
+import threading
 import time
 import traceback
 from dataclasses import asdict, dataclass, field
@@ -121,38 +128,164 @@ def zoo_env_kwargs(env_id: str) -> dict[str, Any]:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    temporary = path.with_name(f".{path.name}.tmp")
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     temporary.write_text(json.dumps(data, indent=2, default=str))
     os.replace(temporary, path)
 
 
+class RunLock:
+    """
+    The exclusive lock of a run folder, ``<folder>/run.lock`` (``fcntl.flock``): one process holds it at a time
+    and the system releases it when that process dies, so a killed process leaves no stale lock behind.
+
+    :param folder: the run folder
+    """
+
+    def __init__(self, folder: Path):
+        self.path = Path(folder) / "run.lock"
+        self._file: Any = None
+
+    def acquire(self, timeout: float = 10.0) -> bool:
+        """Take the lock, waiting up to ``timeout`` seconds for another holder (a killed grid's worker exiting)."""
+        import fcntl
+
+        handle = open(self.path, "a+")
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    handle.close()
+                    return False
+                time.sleep(0.2)
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"{os.getpid()} {platform.node()}\n")
+        handle.flush()
+        self._file = handle
+        return True
+
+    def holder(self) -> str:
+        """The ``pid host`` of the process that last took the lock."""
+        return self.path.read_text().strip() if self.path.exists() else "unknown"
+
+    def release(self) -> None:
+        if self._file is not None:
+            self._file.close()  # closing the file releases the flock
+            self._file = None
+
+
 def run_one(spec: RunSpec, root: str | Path) -> dict[str, Any]:
     """
-    Train, evaluate and record one run; skip it if complete, resume it from its checkpoint if interrupted.
+    Train, evaluate and record one run; skip it if complete, resume it from its checkpoint if interrupted, leave
+    it (status ``"busy"``) if another live process holds its lock.
 
-    :return: ``{"name", "status": "skipped" | "done" | "resumed" | "failed", ...}``
+    :return: ``{"name", "status": "skipped" | "done" | "resumed" | "failed" | "busy", ...}``
     """
     folder = Path(root) / spec.name
     if (folder / "metrics.json").exists():
         return dict(name=spec.name, status="skipped")
     folder.mkdir(parents=True, exist_ok=True)
-    resumed = (folder / "checkpoint.zip").exists()
+    lock = RunLock(folder)
+    if not lock.acquire():
+        return dict(name=spec.name, status="busy", error=f"trained by another process (pid, host: {lock.holder()})")
     try:
-        metrics = _train_and_evaluate(spec, folder)
-    except Exception:  # a failed run is reported and the grid goes on
-        (folder / "error.txt").write_text(traceback.format_exc())
-        return dict(name=spec.name, status="failed", error=traceback.format_exc(limit=3))
-    from sb3_multicritic.common.checkpoints import discard_checkpoint
+        if (folder / "metrics.json").exists():  # completed by the lock's previous holder
+            return dict(name=spec.name, status="skipped")
+        from sb3_multicritic.common.checkpoints import discard_checkpoint, remove_temporary_files
 
-    (folder / "error.txt").unlink(missing_ok=True)
-    _write_json(folder / "metrics.json", metrics)
-    discard_checkpoint(folder)  # model.zip is the final model
-    return dict(name=spec.name, status="resumed" if resumed else "done")
+        remove_temporary_files(folder)  # of a killed process: nobody else writes here while we hold the lock
+        resumed = (folder / "checkpoint.zip").exists()
+        try:
+            metrics = _train_and_evaluate(spec, folder)
+        except Exception:  # a failed run is reported and the grid goes on
+            (folder / "error.txt").write_text(traceback.format_exc())
+            return dict(name=spec.name, status="failed", error=traceback.format_exc(limit=3))
+        (folder / "error.txt").unlink(missing_ok=True)
+        _write_json(folder / "metrics.json", metrics)
+        discard_checkpoint(folder)  # model.zip is the final model
+        return dict(name=spec.name, status="resumed" if resumed else "done")
+    finally:
+        lock.release()
+
+
+def _exit_with(parent_pid: int, period: float = 0.2) -> None:
+    """End this process as soon as its parent is gone (this process re-parented), whatever killed the parent."""
+    while os.getppid() == parent_pid:
+        time.sleep(period)
+    os._exit(1)
+
+
+def _worker(spec: RunSpec, root: str, results: Any, parent_pid: int) -> None:
+    """A grid worker process: one run, its result sent back; it dies with the runner and leaves Ctrl-C to it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_with, args=(parent_pid,), daemon=True).start()
+    results.send(run_one(spec, root))
+    results.close()
+
+
+def _worker_died(spec: RunSpec, root: Path, exitcode: int | None) -> dict[str, Any]:
+    """The result of a run whose worker process died without a result; ``error.txt`` says how."""
+    how = f"was killed by signal {-exitcode}" if exitcode is not None and exitcode < 0 else f"exited with code {exitcode}"
+    error = (f"the worker process training {spec.name} {how} before finishing the run; run the grid again to resume it "
+             "from its last checkpoint")
+    (root / spec.name).mkdir(parents=True, exist_ok=True)
+    (root / spec.name / "error.txt").write_text(error + "\n")
+    return dict(name=spec.name, status="failed", error=error)
+
+
+def _receive(receiver: Any) -> dict[str, Any] | None:
+    """A worker's result if it sent one (None: the pipe is empty or closed by a dead worker)."""
+    try:
+        return receiver.recv() if receiver.poll() else None
+    except (EOFError, OSError):
+        return None
+
+
+def _run_in_worker_processes(specs: list[RunSpec], root: Path, workers: int) -> list[dict[str, Any]]:
+    """Each run in a fresh spawned process, ``workers`` at a time; a dead worker's run is failed and the rest go on."""
+    import multiprocessing
+    from multiprocessing.connection import wait
+
+    context = multiprocessing.get_context("spawn")
+    results: list[dict[str, Any] | None] = [None] * len(specs)
+    queue = list(range(len(specs)))
+    running: dict[Any, tuple[int, Any, Any]] = {}  # process sentinel -> (spec index, process, result receiver)
+    try:
+        while queue or running:
+            while queue and len(running) < workers:
+                index = queue.pop(0)
+                receiver, sender = context.Pipe(duplex=False)
+                process = context.Process(target=_worker, args=(specs[index], str(root), sender, os.getpid()), daemon=True,
+                                          name=f"grid worker: {specs[index].name}")
+                process.start()
+                sender.close()
+                running[process.sentinel] = (index, process, receiver)
+            receivers = {receiver: sentinel for sentinel, (_, _, receiver) in running.items()}
+            for ready in wait([*running, *receivers]):
+                if ready in receivers:  # a result: taken before the worker exits, so that it never blocks on the pipe
+                    if receivers[ready] in running:  # (else its worker's exit came first in this batch: read there)
+                        index, _, receiver = running[receivers[ready]]
+                        results[index] = results[index] or _receive(receiver)
+                elif ready in running:
+                    index, process, receiver = running.pop(ready)
+                    process.join()
+                    results[index] = results[index] or _receive(receiver)
+                    receiver.close()
+                    if results[index] is None:
+                        results[index] = _worker_died(specs[index], root, process.exitcode)
+    finally:  # an exception or Ctrl-C in the runner: the workers go with it (their checkpoints stay)
+        for _, process, receiver in running.values():
+            process.kill()
+            process.join()
+            receiver.close()
+    return results  # type: ignore[return-value]
 
 
 def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     import gymnasium as gym
-    import torch as th
     from stable_baselines3.common.callbacks import CallbackList
 
     import quad_envs  # noqa: F401  (registers the env ids in worker processes)
@@ -203,7 +336,8 @@ def machine() -> dict[str, Any]:
 def run_grid(specs: list[RunSpec], root: str | Path, backend: str = "local", workers: int | None = None,
              ray_address: str | None = None) -> list[dict[str, Any]]:
     """
-    Run every spec: local worker processes (one torch thread each) or Ray tasks.
+    Run every spec: local worker processes (one torch thread each, a fresh one per run; with one worker, in this
+    process) or Ray tasks.
 
     :param backend: ``"local"`` or ``"ray"``
     :param workers: parallel runs (default: the number of cores)
@@ -214,13 +348,9 @@ def run_grid(specs: list[RunSpec], root: str | Path, backend: str = "local", wor
     root.mkdir(parents=True, exist_ok=True)
     workers = workers or os.cpu_count() or 1
     if backend == "local":
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
         if workers == 1:
             return [run_one(spec, root) for spec in specs]
-        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            return list(pool.map(run_one, specs, [root] * len(specs)))
+        return _run_in_worker_processes(specs, root, workers)
     if backend == "ray":
         from sb3_multicritic.common.joint_envs import require
 

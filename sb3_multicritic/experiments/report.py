@@ -16,6 +16,22 @@ def collect(root: str | Path) -> list[dict[str, Any]]:
     return [json.loads(path.read_text()) for path in sorted(Path(root).glob("**/metrics.json"))]
 
 
+def incomplete(root: str | Path) -> list[tuple[str, str]]:
+    """
+    The runs below ``root`` that started (``config.json``) but have no ``metrics.json``: their folder, relative to
+    ``root``, and why (the last line of ``error.txt``, else "not finished").
+    """
+    root = Path(root)
+    missing = []
+    for config in sorted(root.glob("**/config.json")):
+        folder = config.parent
+        if not (folder / "metrics.json").exists():
+            error = folder / "error.txt"
+            lines = error.read_text().strip().splitlines() if error.exists() else []
+            missing.append((str(folder.relative_to(root)), f"failed: {lines[-1]}" if lines else "not finished"))
+    return missing
+
+
 def progress_rows(run_folder: str | Path) -> list[dict[str, float]]:
     """A run's logged rows over all its attempts, in step order (a resumed run has several)."""
     rows = []
@@ -138,7 +154,11 @@ def write_report(root: str | Path, out: str | Path) -> Path:
             if finite:
                 early, late = np.mean([r[0] for r in finite], axis=0), np.mean([r[-1] for r in finite], axis=0)
                 figures.append(plot_radar(early, late, out / "figures" / f"{stem}_{critic}_radar.png", title=f"n = {n}, {critic}"))
-    lines = ["# Results", "", *setup_lines(runs), "## Tables", "", markdown_tables(summary), "## Figures", ""]
+    lines = ["# Results", "", *setup_lines(runs)]
+    missing = incomplete(root)
+    if missing:  # the tables cover complete runs only: say which are not
+        lines += ["## Runs not in the tables", "", *(f"- `{name}`: {why}" for name, why in missing), ""]
+    lines += ["## Tables", "", markdown_tables(summary), "## Figures", ""]
     lines += [f"![{path.stem}](figures/{path.name})" for path in figures]
     out.mkdir(parents=True, exist_ok=True)
     report = out / "report.md"
