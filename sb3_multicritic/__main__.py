@@ -1,9 +1,12 @@
 """``python -m sb3_multicritic``: train MultiCriticPPO on a 4-drone navigation fleet with the shipped
 ``zoo_configs/mcppo.yml`` entry (its warm start by behavior cloning the scripted fleet, then PPO for a short
 budget), save the zip, plot the learning curve, replay one episode to a GIF and a trajectory plot, print a
-summary. Run again after an interruption, it resumes from its checkpoint."""
+summary. Run again after an interruption, it resumes from its checkpoint; run again after it trained, it keeps
+the model (``--force`` retrains) and writes what is missing."""
 
 import argparse
+import json
+import os
 import shutil
 from pathlib import Path
 
@@ -35,6 +38,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--expert-steps", type=int, default=None, help="expert steps of the warm start (default: the config's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path, default=Path("runs/mcppo_nav4"))
+    parser.add_argument("--force", action="store_true", help="retrain even if --output holds a complete model")
     args = parser.parse_args(argv)
     for flag, value in (("--timesteps", args.timesteps), ("--n-envs", args.n_envs), ("--n-drones", args.n_drones),
                         ("--expert-steps", args.expert_steps)):
@@ -54,24 +58,15 @@ def main(argv: list[str] | None = None) -> None:
             callback.verbose = max(callback.verbose, 1)
     n_envs = args.n_envs or config_envs
     env_kwargs = {**zoo_env_kwargs(ENV_ID), "n_drones": args.n_drones}
-    env = make_vec_env_from_id(ENV_ID, n_envs, args.seed, env_kwargs, vectorization_mode)
-    console.print(f"Training MultiCriticPPO(critic={args.critic!r}) on {ENV_ID} with {args.n_drones} drones, "
-                  f"{args.timesteps:,} steps, zoo_configs/mcppo.yml: {hyperparams}, env {env_kwargs}")
+    settings = dict(critic=args.critic, n_drones=args.n_drones, timesteps=args.timesteps, n_envs=n_envs,
+                    expert_steps=args.expert_steps, seed=args.seed)
     output = args.output
-    output.mkdir(parents=True, exist_ok=True)
-    resuming = (output / "checkpoint.zip").exists()
-    if resuming:
-        console.print(f"Resuming from {output / 'checkpoint.zip'}")
+    kept = _complete_model(output, settings, force=args.force, error=parser.error)
+    if kept is not None:
+        console.print(f"{output / 'model.zip'} is complete for these settings: kept (--force retrains)")
+        model = kept
     else:
-        shutil.rmtree(output / "logs", ignore_errors=True)  # the logs of an earlier, complete run
-    model = train_with_checkpoints(
-        MultiCriticPPO, env, args.timesteps, output, save_freq=max(args.timesteps // 5, 1), callback=CallbackList(callbacks),
-        model_kwargs=dict(policy="MlpPolicy", critic=args.critic, seed=args.seed, **hyperparams),
-        logger=attempt_logger(output), progress_bar=True,
-    )
-    save_atomically(model, output / "model.zip")
-    discard_checkpoint(output)
-    env.close()
+        model = _train(output, settings, hyperparams, callbacks, env_kwargs, vectorization_mode, console, restart=args.force)
     curve = plot_learning_curves_from_logs({args.critic: [progress_rows(output)]}, "rollout/aggregated_reward",
                                            output / "learning_curve.png", title=f"{ENV_ID}, {args.n_drones} drones")
     replay_env = gym.make(ENV_ID, render_mode="rgb_array", render_size=(320, 240), **env_kwargs)
@@ -88,6 +83,50 @@ def main(argv: list[str] | None = None) -> None:
                   f"collision: {'yes' if collided else 'no'}")
     written = [output / "model.zip", output / "replay.gif", output / "trajectories.png", *([curve] if curve else [])]
     console.print(f"wrote {', '.join(str(path) for path in written)}")
+
+
+def _complete_model(output: Path, settings: dict, force: bool, error) -> MultiCriticPPO | None:
+    """The model of an earlier run of this command with the same ``settings`` (``model.json``), if complete."""
+    record = output / "model.json"
+    if force or not (output / "model.zip").exists() or not record.exists():
+        return None
+    recorded = json.loads(record.read_text())
+    if recorded != settings:
+        changed = ", ".join(f"{key} {recorded.get(key)!r} -> {value!r}" for key, value in settings.items() if recorded.get(key) != value)
+        error(f"{output} holds a model trained with other settings ({changed}): pass --force to retrain it there, "
+              "or another --output")
+    return MultiCriticPPO.load(output / "model.zip")
+
+
+def _train(output: Path, settings: dict, hyperparams: dict, callbacks: list, env_kwargs: dict, vectorization_mode: str,
+           console: Console, restart: bool) -> MultiCriticPPO:
+    """Train (or resume from the checkpoint) to ``settings["timesteps"]``; save ``model.zip``, then ``model.json``."""
+    env = make_vec_env_from_id(ENV_ID, settings["n_envs"], settings["seed"], env_kwargs, vectorization_mode)
+    console.print(f"Training MultiCriticPPO(critic={settings['critic']!r}) on {ENV_ID} with {settings['n_drones']} drones, "
+                  f"{settings['timesteps']:,} steps, zoo_configs/mcppo.yml: {hyperparams}, env {env_kwargs}")
+    output.mkdir(parents=True, exist_ok=True)
+    (output / "model.json").unlink(missing_ok=True)  # the model there is no longer this command's complete one
+    if restart:
+        discard_checkpoint(output)
+    if (output / "checkpoint.zip").exists():
+        console.print(f"Resuming from {output / 'checkpoint.zip'}")
+    else:
+        shutil.rmtree(output / "logs", ignore_errors=True)  # the logs of an earlier, complete run
+    try:
+        model = train_with_checkpoints(
+            MultiCriticPPO, env, settings["timesteps"], output, save_freq=max(settings["timesteps"] // 5, 1),
+            callback=CallbackList(callbacks), model_kwargs=dict(policy="MlpPolicy", critic=settings["critic"],
+                                                                seed=settings["seed"], **hyperparams),
+            logger=attempt_logger(output), progress_bar=True,
+        )
+    finally:
+        env.close()
+    save_atomically(model, output / "model.zip")
+    temporary = output / f".model.json.{os.getpid()}.tmp"
+    temporary.write_text(json.dumps(settings, indent=2))
+    os.replace(temporary, output / "model.json")  # written last: the model is complete
+    discard_checkpoint(output)
+    return model
 
 
 if __name__ == "__main__":

@@ -24,6 +24,24 @@ def test_main_trains_saves_and_replays(tmp_path):
     assert not (tmp_path / "checkpoint.zip").exists()
 
 
+def test_a_complete_output_is_kept_by_a_rerun_and_retrained_only_with_force(tmp_path, capsys):
+    arguments = ["--timesteps", "256", "--n-envs", "1", "--n-drones", "2", "--expert-steps", "64", "--output", str(tmp_path)]
+    main(arguments)
+    written = (tmp_path / "model.zip").stat().st_mtime_ns
+    (tmp_path / "replay.gif").unlink()  # as if killed during the replay
+    capsys.readouterr()
+    main(arguments)
+    assert "is complete for these settings: kept (--force retrains)" in " ".join(capsys.readouterr().out.split())  # rich wraps
+    assert (tmp_path / "model.zip").stat().st_mtime_ns == written and (tmp_path / "replay.gif").exists()
+    with pytest.raises(SystemExit) as exit_info:
+        main([*arguments, "--seed", "3"])
+    assert exit_info.value.code == 2
+    assert "holds a model trained with other settings (seed 0 -> 3): pass --force" in capsys.readouterr().err
+    assert (tmp_path / "model.zip").stat().st_mtime_ns == written
+    main([*arguments, "--force"])
+    assert (tmp_path / "model.zip").stat().st_mtime_ns != written
+
+
 @pytest.mark.parametrize("flag", ["--timesteps", "--n-envs", "--n-drones", "--expert-steps"])
 @pytest.mark.parametrize("value", ["0", "-5"])
 def test_main_refuses_counts_below_one_before_any_work(tmp_path, capsys, flag, value):
