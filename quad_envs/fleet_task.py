@@ -84,6 +84,7 @@ class FleetTask:
         self.join_steps = np.zeros(n, dtype=int) if join_steps is None else np.asarray(join_steps, dtype=int)
         if self.join_steps.shape != (n,) or np.any(self.join_steps < 0):
             raise ValueError(f"join_steps must give {n} step numbers >= 0 (0: present from the start), got {join_steps!r}")
+        self._joins = bool(self.join_steps.any())  # some drone joins during the episode
 
         self.action_dim = 4 if action_model == "motor" else 3
         self.action_space = spaces.Box(-1.0, 1.0, (n * self.action_dim,), dtype=np.float32)
@@ -299,8 +300,8 @@ class FleetTask:
                 self.alive[e, i] = False
                 self._place(e, i, None)
             terminated = ~self.alive.any(axis=1) & ~(self.join_steps[None, :] > self.steps[:, None]).any(axis=1)
-        joining = (self.join_steps[None, :] == self.steps[:, None]) & ~terminated[:, None]
-        if joining.any():
+        joining = (self.join_steps[None, :] == self.steps[:, None]) & ~terminated[:, None] if self._joins else None
+        if joining is not None and joining.any():
             for e, i in np.argwhere(joining):
                 self.alive[e, i] = True
                 self._place(e, i, self.starts[e, i])
