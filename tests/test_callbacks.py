@@ -134,6 +134,22 @@ def test_value_warmup_freezes_the_actor_for_its_steps():
     assert not any(th.equal(p, q) for p, q in zip(cloning._actor_parameters(), snapshot.actor))
 
 
+def test_a_model_resumed_inside_the_value_warmup_keeps_its_actor_frozen_to_the_same_step(tmp_path):
+    model = _nav_model()  # rollouts of 2 x 64 steps
+    model.learn(128, callback=BehaviorCloningCallback(expert_steps=64, n_epochs=1, value_warmup_steps=384))
+    model.save(tmp_path / "checkpoint.zip")  # as a checkpoint taken inside the warm-up
+    resumed = MultiCriticPPO.load(tmp_path / "checkpoint.zip", env=model.get_env())
+    assert resumed.value_warmup_until == 384
+    cloning = BehaviorCloningCallback(expert_steps=64, n_epochs=1, value_warmup_steps=384)
+    cloning.model = resumed
+    clone = [p.detach().clone() for p in cloning._actor_parameters()]
+    resumed.learn(256, callback=cloning, reset_num_timesteps=False)  # steps 128-384: still inside the warm-up
+    assert cloning.cloned_steps == 0 and resumed.num_timesteps == 384
+    assert all(th.equal(p, q) for p, q in zip(cloning._actor_parameters(), clone))
+    resumed.learn(128, callback=cloning, reset_num_timesteps=False)  # past it: the actor trains
+    assert not any(th.equal(p, q) for p, q in zip(cloning._actor_parameters(), clone))
+
+
 def test_behavior_cloning_through_subprocesses_and_vecnormalize():
     from stable_baselines3.common.vec_env import SubprocVecEnv, VecNormalize
 

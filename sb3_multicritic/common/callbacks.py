@@ -67,8 +67,9 @@ class BehaviorCloningCallback(BaseCallback):
     :param learning_rate: Adam's learning rate for the cloning
     :param log_std: if given, the policy's ``log_std`` after cloning: the exploration noise PPO starts from
     :param value_warmup_steps: for this many env steps after the cloning, PPO's updates train the value functions
-        only (the actor frozen), so that the clone is not updated with the advantages of untrained critics (a
-        training resumed from a checkpoint goes on without it)
+        only (the actor frozen), so that the clone is not updated with the advantages of untrained critics; the
+        warm-up's end is saved with the model (``model.value_warmup_until``), so that a training resumed from a
+        checkpoint keeps the actor frozen up to the same step
     """
 
     def __init__(self, expert_method: str = "scripted_action", expert_steps: int = 40_000, noise_std: float = 0.3,
@@ -91,7 +92,9 @@ class BehaviorCloningCallback(BaseCallback):
         self.losses: list[float] = []
 
     def _on_training_start(self) -> None:
-        self.cloned_steps, self._warmup_until = 0, -1
+        # A model resumed from a checkpoint carries the end of its warm-up (saved with it): the actor stays frozen
+        # for exactly the steps it would have been in the uninterrupted training.
+        self.cloned_steps, self._warmup_until = 0, int(getattr(self.model, "value_warmup_until", -1))
         if self.model._n_updates > 0:
             return
         if self.log_std is not None and not isinstance(getattr(self.model.policy, "log_std", None), th.nn.Parameter):
@@ -104,7 +107,7 @@ class BehaviorCloningCallback(BaseCallback):
             with th.no_grad():
                 self.model.policy.log_std.fill_(self.log_std)
         self.cloned_steps = len(observations)
-        self._warmup_until = self.model.num_timesteps + self.value_warmup_steps
+        self._warmup_until = self.model.value_warmup_until = self.model.num_timesteps + self.value_warmup_steps
         self.logger.record("pretrain/expert_steps", self.cloned_steps)
         self.logger.record("pretrain/bc_loss", self.losses[-1])
 
