@@ -61,12 +61,12 @@ def batched_drone_steps_per_cpu_second(n_envs: int, n_drones: int, action_model:
     start = time.process_time()
     env.step(action)
     first = time.process_time() - start
-    steps = max(5, min(200, 100_000 // (n_envs * n_drones)))
     for _ in range(3):
         env.step(action)
-    start = time.process_time()
-    for _ in range(steps):
+    steps, start = 0, time.process_time()
+    while steps < 5 or time.process_time() - start < 0.3:  # at least 0.3 CPU-seconds per sample: a few hundred resets
         env.step(action)
+        steps += 1
     return steps * n_envs * n_drones / (time.process_time() - start), first
 
 
