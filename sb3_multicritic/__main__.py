@@ -17,11 +17,24 @@ from stable_baselines3.common.callbacks import CallbackList
 
 import quad_envs  # noqa: F401  (registers the env ids)
 from sb3_multicritic import MultiCriticPPO, similarity
-from sb3_multicritic.common.callbacks import BehaviorCloningCallback, FleetMetricsCallback
-from sb3_multicritic.common.checkpoints import attempt_logger, discard_checkpoint, save_atomically, train_with_checkpoints
+from sb3_multicritic.common.callbacks import (
+    BehaviorCloningCallback,
+    FleetMetricsCallback,
+)
+from sb3_multicritic.common.checkpoints import (
+    attempt_logger,
+    discard_checkpoint,
+    save_atomically,
+    train_with_checkpoints,
+)
+from sb3_multicritic.common.cli import add_debug_flag, run_command
 from sb3_multicritic.common.runtime import configure_cpu_training
 from sb3_multicritic.common.vec_env import make_vec_env_from_id
-from sb3_multicritic.experiments.grid import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
+from sb3_multicritic.experiments.grid import (
+    pop_callbacks,
+    zoo_env_kwargs,
+    zoo_hyperparams,
+)
 from sb3_multicritic.experiments.report import progress_rows
 from sb3_multicritic.plots import plot_learning_curves_from_logs
 from sb3_multicritic.replay import replay
@@ -39,6 +52,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path, default=Path("runs/mcppo_nav4"))
     parser.add_argument("--force", action="store_true", help="retrain even if --output holds a complete model")
+    add_debug_flag(parser)
     args = parser.parse_args(argv)
     for flag, value in (("--timesteps", args.timesteps), ("--n-envs", args.n_envs), ("--n-drones", args.n_drones),
                         ("--expert-steps", args.expert_steps)):
@@ -130,4 +144,4 @@ def _train(output: Path, settings: dict, hyperparams: dict, callbacks: list, env
 
 
 if __name__ == "__main__":
-    main()
+    run_command(main)

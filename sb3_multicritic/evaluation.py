@@ -12,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from sb3_multicritic.common.cli import add_debug_flag, run_command
 from sb3_multicritic.common.metrics import similarity
 
 
@@ -74,7 +75,11 @@ def main(argv: list[str] | None = None) -> None:
     from rich.table import Table
 
     import quad_envs  # noqa: F401  (registers quad_envs/...)
-    from sb3_multicritic.replay import load_model, parse_key_values, require_matching_spaces
+    from sb3_multicritic.replay import (
+        load_model,
+        parse_key_values,
+        require_matching_spaces,
+    )
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("model", type=Path)
@@ -82,6 +87,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--env-kwargs", nargs="*", default=[], help="key:value pairs, e.g. n_drones:8")
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--seed", type=int, default=500_000)
+    add_debug_flag(parser)
     args = parser.parse_args(argv)
     model = load_model(args.model)
     env_kwargs = parse_key_values(args.env_kwargs)
@@ -99,4 +105,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_command(main)

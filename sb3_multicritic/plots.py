@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from quad_envs.rendering import save_figure
+from sb3_multicritic.common.cli import add_debug_flag, run_command
 
 STEP_KEY = "time/total_timesteps"
 
@@ -137,6 +138,7 @@ def main(argv: list[str] | None = None) -> None:
     radar = commands.add_parser("radar", help="per-agent rewards, first vs last logged row")
     radar.add_argument("progress", type=Path)
     radar.add_argument("--out", type=Path, default=Path("radar.png"))
+    add_debug_flag(parser)
     args = parser.parse_args(argv)
     if args.command == "curves":
         runs = {}
@@ -153,4 +155,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_command(main)

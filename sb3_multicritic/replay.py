@@ -12,6 +12,8 @@ import numpy as np
 from rich.progress import track
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from sb3_multicritic.common.cli import add_debug_flag, run_command
+
 
 def replay(
     model: BaseAlgorithm,
@@ -88,6 +90,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--gif", "--video", dest="gif", type=Path, help="frames to a .gif, or a .mp4 (imageio-ffmpeg)")
     parser.add_argument("--png", type=Path)
     parser.add_argument("--seed", type=int, default=0)
+    add_debug_flag(parser)
     args = parser.parse_args(argv)
     args.env_kwargs = parse_key_values(args.env_kwargs)
     model = load_model(args.model)
@@ -145,4 +148,4 @@ def load_model(path: str | Path) -> BaseAlgorithm:
 
 
 if __name__ == "__main__":
-    main()
+    run_command(main)

@@ -20,7 +20,9 @@ from stable_baselines3.common.torch_layers import (
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
-from sb3_multicritic.common.distributions import AgentwiseStateDependentNoiseDistribution
+from sb3_multicritic.common.distributions import (
+    AgentwiseStateDependentNoiseDistribution,
+)
 
 CRITIC_MODES = ("single", "hybrid", "multi")
 

@@ -7,10 +7,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
+from stable_baselines3.common.vec_env.base_vec_env import (
+    VecEnv,
+    VecEnvIndices,
+    VecEnvObs,
+    VecEnvStepReturn,
+)
 
 from sb3_multicritic.common.wrappers import episode_vector_info
-
 
 #: An SB3 VecEnv's spaces are one env's, a Gymnasium VectorEnv's the batch's.
 _SINGLE_SPACES = {"observation_space": "single_observation_space", "action_space": "single_action_space"}

@@ -12,6 +12,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from sb3_multicritic.common.cli import add_debug_flag, run_command
 from sb3_multicritic.experiments.grid import PROFILES, grid, run_grid
 from sb3_multicritic.experiments.report import write_report
 
@@ -35,6 +36,7 @@ def main(argv: list[str] | None = None) -> None:
     report = commands.add_parser("report", help="tables and figures from a results folder")
     report.add_argument("--root", type=Path, required=True)
     report.add_argument("--out", type=Path, required=True)
+    add_debug_flag(parser)
     args = parser.parse_args(argv)
     if args.command == "run":
         for flag, values in (("--seeds", [args.seeds]), ("--timesteps", [args.timesteps]), ("--workers", [args.workers]),
@@ -72,4 +74,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_command(main)

@@ -194,7 +194,10 @@ def run_one(spec: RunSpec, root: str | Path) -> dict[str, Any]:
     try:
         if (folder / "metrics.json").exists():  # completed by the lock's previous holder
             return dict(name=spec.name, status="skipped")
-        from sb3_multicritic.common.checkpoints import discard_checkpoint, remove_temporary_files
+        from sb3_multicritic.common.checkpoints import (
+            discard_checkpoint,
+            remove_temporary_files,
+        )
 
         remove_temporary_files(folder)  # of a killed process: nobody else writes here while we hold the lock
         resumed = (folder / "checkpoint.zip").exists()
@@ -291,7 +294,11 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     import quad_envs  # noqa: F401  (registers the env ids in worker processes)
     from sb3_multicritic import MultiCriticPPO
     from sb3_multicritic.common.callbacks import FleetMetricsCallback
-    from sb3_multicritic.common.checkpoints import attempt_logger, save_atomically, train_with_checkpoints
+    from sb3_multicritic.common.checkpoints import (
+        attempt_logger,
+        save_atomically,
+        train_with_checkpoints,
+    )
     from sb3_multicritic.common.runtime import configure_cpu_training
     from sb3_multicritic.common.vec_env import make_vec_env_from_id
     from sb3_multicritic.evaluation import evaluate

@@ -1,0 +1,41 @@
+"""What our command lines share: an expected failure is one line naming it, the traceback is behind ``--debug``."""
+
+import sys
+import zipfile
+from collections.abc import Callable
+
+import gymnasium as gym
+
+#: Failures a user causes (bad input, a missing, corrupt or unwritable file, a full disk, an unknown env id):
+#: one line. Anything else is a bug and keeps its traceback.
+EXPECTED_ERRORS = (ValueError, TypeError, KeyError, OSError, zipfile.BadZipFile, gym.error.Error)
+DEBUG_FLAG = "--debug"
+
+
+def add_debug_flag(parser) -> None:
+    """List ``--debug`` in a command's ``--help`` (:func:`run_command` consumes it)."""
+    parser.add_argument(DEBUG_FLAG, action="store_true", help="show the full traceback of an error")
+
+
+def run_command(main: Callable[[list[str]], None], argv: list[str] | None = None) -> None:
+    """
+    Run a command's ``main(argv)``: an expected error (:data:`EXPECTED_ERRORS`) prints ``error: <message>`` on one
+    line and exits with 1, Ctrl-C prints one line and exits with 130; with ``--debug`` both raise as they are.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = DEBUG_FLAG in argv
+    if debug:
+        argv.remove(DEBUG_FLAG)
+    try:
+        main(argv)
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print("interrupted (what was saved is kept; the same command again resumes where it can)", file=sys.stderr)
+        raise SystemExit(130) from None
+    except EXPECTED_ERRORS as error:
+        if debug:
+            raise
+        message = " ".join(str(error).split()) or type(error).__name__
+        print(f"error: {message} ({type(error).__name__}; {DEBUG_FLAG} shows the traceback)", file=sys.stderr)
+        raise SystemExit(1) from None
