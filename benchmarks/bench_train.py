@@ -8,7 +8,9 @@ PyBullet-free k-agent env, nearly free to step, so the table shows the algorithm
 ``quad_envs/MultiQuadNav-v0`` with k drones (DummyVecEnv over the Bullet env), ``--env batched`` the same env
 batched (``vectorization_mode="vector_entry_point"``). The ceiling of a run is what its update alone allows:
 after ``learn``, ``train()`` is timed again on the stored rollout (the same networks, minibatches and epochs; no
-env, no collection), and ceiling steps/s = n_steps x n_envs / that time; "of ceiling" is end-to-end / ceiling.
+env, no collection), and ceiling steps/s = n_steps x n_envs / that time; "of ceiling" is end-to-end / ceiling. The
+update's GFLOP/s are its matrix products (torch's ``FlopCounterMode`` on one minibatch) over its time, next to the
+core's sgemm rate measured in the same run.
 ``--arch`` sets ``net_arch`` (pi and vf) and ``--shared-actor`` the parameter-shared actor of
 :class:`~sb3_multicritic.common.policies.MultiCriticPolicy` (SB3's PPO has neither, so it is left out then).
 Writes ``benchmarks/results/bench_train_<env>.json`` (or ``--output``).
@@ -54,9 +56,45 @@ def make_env(name: str, n_agents: int, n_envs: int, seed: int):
     return make_vec_env_from_id("quad_envs/MultiQuadNav-v0", n_envs, seed, dict(n_drones=n_agents), mode)
 
 
+def update_flops(model) -> float:
+    """
+    FLOPs of one ``train()``: one minibatch's forward and backward counted by torch's ``FlopCounterMode`` (its
+    matrix products), times the minibatches of a ``train()``.
+    """
+    from torch.utils.flop_counter import FlopCounterMode
+
+    data = next(model.rollout_buffer.get(model.batch_size))
+    with FlopCounterMode(display=False) as counter:
+        if isinstance(model, MultiCriticPPO):
+            loss = model._losses(data, 0.2, None, False)[0]
+        else:
+            values, log_prob, entropy = model.policy.evaluate_actions(data.observations, data.actions)
+            loss = values.sum() + log_prob.sum() + entropy.sum()
+        loss.backward()
+    model.policy.optimizer.zero_grad()
+    minibatches = -(-model.n_steps * model.n_envs // model.batch_size) * model.n_epochs
+    return counter.get_total_flops() * minibatches
+
+
+def sgemm_gflops(rows: int = 2048, width: int = 256, repeats: int = 30) -> float:
+    """The core's float32 matrix-product rate now: a (rows, width) x (width, width) product, median of ``repeats``."""
+    a, b = th.randn(rows, width), th.randn(width, width)
+    for _ in range(3):
+        a @ b
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        a @ b
+        times.append(time.perf_counter() - start)
+    return 2 * rows * width * width / float(np.median(times)) / 1e9
+
+
 def steps_per_second(env_name: str, algo_class, algo_kwargs: dict, settings: dict, n_agents: int, timesteps: int, seed: int,
                      logging: bool = False) -> tuple[float, float]:
-    """Steps/s of one ``learn(timesteps)`` from a fresh model (model construction excluded), and its update-only ceiling."""
+    """
+    Steps/s of one ``learn(timesteps)`` from a fresh model (model construction excluded), its update-only ceiling,
+    and the update's GFLOP/s.
+    """
     settings = dict(settings)
     env = make_env(env_name, n_agents, settings.pop("n_envs"), seed)
     model = algo_class("MlpPolicy", env, seed=seed, **settings, **algo_kwargs)
@@ -71,8 +109,9 @@ def steps_per_second(env_name: str, algo_class, algo_kwargs: dict, settings: dic
     start = time.perf_counter()
     model.train()  # the last rollout again: the update alone
     update = time.perf_counter() - start
+    gflops = update_flops(model) / update / 1e9
     env.close()
-    return model.num_timesteps / elapsed, model.n_steps * model.n_envs / update
+    return model.num_timesteps / elapsed, model.n_steps * model.n_envs / update, gflops
 
 
 def main() -> None:
@@ -107,8 +146,10 @@ def main() -> None:
     if args.logging:
         configs[LOGGED] = (MultiCriticPPO, dict(configs["multi"][1]), True)
     reference = next(iter(configs))
-    samples: dict[tuple[int, str], list[tuple[float, float]]] = {(k, name): [] for k in args.agents for name in configs}
+    samples: dict[tuple[int, str], list[tuple[float, float, float]]] = {(k, name): [] for k in args.agents for name in configs}
+    sgemm = []
     for repeat in range(args.repeats):
+        sgemm.append(sgemm_gflops())
         for k in args.agents:
             for name, (algo_class, algo_kwargs, logging) in configs.items():
                 samples[(k, name)].append(
@@ -123,26 +164,33 @@ def main() -> None:
         table.add_column(f"{name} / {reference}", justify="right")
     for name in configs:
         table.add_column(f"{name} ceiling (of it)", justify="right")
+    for name in configs:
+        table.add_column(f"{name} update GFLOP/s (of sgemm)", justify="right")
     if args.logging:
         table.add_column("logged / multi", justify="right")
     rows = []
     for k in args.agents:
-        medians = {name: float(np.median([rate for rate, _ in samples[(k, name)]])) for name in configs}
-        ceilings = {name: float(np.median([ceiling for _, ceiling in samples[(k, name)]])) for name in configs}
+        medians = {name: float(np.median([sample[0] for sample in samples[(k, name)]])) for name in configs}
+        ceilings = {name: float(np.median([sample[1] for sample in samples[(k, name)]])) for name in configs}
+        gflops = {name: float(np.median([sample[2] for sample in samples[(k, name)]])) for name in configs}
         ratios = {name: medians[name] / medians[reference] for name in list(configs)[1:]}
         row = dict(n_agents=k, median_steps_per_s=medians, ratio_to=reference, ratios=ratios, update_ceiling_steps_per_s=ceilings,
+                   update_gflops=gflops,
                    of_ceiling={name: medians[name] / ceilings[name] for name in configs}, samples={name: samples[(k, name)] for name in configs})
         cells = [*(f"{medians[name]:,.0f}" for name in configs), *(f"{ratios[name]:.2f}x" for name in ratios),
-                 *(f"{ceilings[name]:,.0f} ({medians[name] / ceilings[name]:.0%})" for name in configs)]
+                 *(f"{ceilings[name]:,.0f} ({medians[name] / ceilings[name]:.0%})" for name in configs),
+                 *(f"{gflops[name]:.1f} ({gflops[name] / np.median(sgemm):.0%})" for name in configs)]
         if args.logging:
             row["logging_ratio"] = medians[LOGGED] / medians["multi"]
             cells.append(f"{row['logging_ratio']:.2f}x")
         rows.append(row)
         table.add_row(str(k), *cells)
-    Console(width=300).print(table)
+    Console(width=360).print(table)
+    print(f"sgemm (2048 x 256 x 256, float32, one thread): {np.median(sgemm):.1f} GFLOP/s, median of {args.repeats}")
 
     output.parent.mkdir(parents=True, exist_ok=True)
     result = dict(
+        sgemm_gflops=float(np.median(sgemm)),
         settings=dict(settings, policy_kwargs=policy_kwargs, env=args.env, timesteps=args.timesteps, repeats=args.repeats, torch_threads=1),
         machine=dict(processor=platform.processor() or platform.machine(), python=platform.python_version(), torch=th.__version__),
         rows=rows,
