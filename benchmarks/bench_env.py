@@ -53,8 +53,14 @@ def env_steps_per_second(n_drones: int, action_model: str, steps: int) -> tuple[
 
 def batched_drone_steps_per_cpu_second(n_envs: int, n_drones: int, action_model: str) -> tuple[float, float]:
     """Drone-steps per CPU-second of the batched env, and the CPU seconds of its first step (numba's compile or cache load)."""
-    env = gym.make_vec("quad_envs/MultiQuadNav-v0", num_envs=n_envs, vectorization_mode="vector_entry_point",
-                       n_drones=n_drones, action_model=action_model, wind="turbulence")
+    env = gym.make_vec(
+        "quad_envs/MultiQuadNav-v0",
+        num_envs=n_envs,
+        vectorization_mode="vector_entry_point",
+        n_drones=n_drones,
+        action_model=action_model,
+        wind="turbulence",
+    )
     env.reset(seed=0)
     per_drone = env.model.hover_command if action_model == "motor" else 0.0
     action = np.full(env.action_space.shape, per_drone, dtype=np.float32)
@@ -131,9 +137,20 @@ def main() -> None:
     for n, model in configs:
         medians = {key: float(np.median(values)) for key, values in samples[(n, model)].items()}
         ratio = medians["env"] / medians["plain"]
-        rows.append(dict(n_drones=n, action_model=model, env_steps_per_s=medians["env"], plain_steps_per_s=medians["plain"],
-                         ratio=ratio, reset_ms_per_drone=medians["reset"], samples=samples[(n, model)]))
-        table.add_row(str(n), model, f"{medians['env']:,.0f}", f"{medians['plain']:,.0f}", f"{ratio:.2f}x", f"{medians['reset']:.3f}")
+        rows.append(
+            dict(
+                n_drones=n,
+                action_model=model,
+                env_steps_per_s=medians["env"],
+                plain_steps_per_s=medians["plain"],
+                ratio=ratio,
+                reset_ms_per_drone=medians["reset"],
+                samples=samples[(n, model)],
+            )
+        )
+        table.add_row(
+            str(n), model, f"{medians['env']:,.0f}", f"{medians['plain']:,.0f}", f"{ratio:.2f}x", f"{medians['reset']:.3f}"
+        )
     Console().print(table)
 
     batched_configs = [(e, n, model) for n in args.batched_drones for model in ("motor", "direction") for e in args.envs]
@@ -143,17 +160,28 @@ def main() -> None:
             rate, first = batched_drone_steps_per_cpu_second(e, n, model)
             batched[(e, n, model)]["rate"].append(rate)
             batched[(e, n, model)]["first"].append(first)
-    table = Table(title=f"batched env against the Bullet env: drone-steps per CPU-second, turbulence, sphere collisions, "
-                        f"observations and rewards, median of {args.repeats}")
+    table = Table(
+        title=f"batched env against the Bullet env: drone-steps per CPU-second, turbulence, sphere collisions, "
+        f"observations and rewards, median of {args.repeats}"
+    )
     for column in ("envs", "drones", "action model", "batched", "Bullet env", "batched / Bullet", "first step s"):
         table.add_column(column, justify="right")
     batched_rows = []
     for e, n, model in batched_configs:
         rate, first = float(np.median(batched[(e, n, model)]["rate"])), float(max(batched[(e, n, model)]["first"]))
         bullet = n * next(row["env_steps_per_s"] for row in rows if row["n_drones"] == n and row["action_model"] == model)
-        batched_rows.append(dict(n_envs=e, n_drones=n, action_model=model, drone_steps_per_cpu_s=rate,
-                                 bullet_drone_steps_per_s=bullet, ratio=rate / bullet, first_step_s=first,
-                                 samples=batched[(e, n, model)]["rate"]))
+        batched_rows.append(
+            dict(
+                n_envs=e,
+                n_drones=n,
+                action_model=model,
+                drone_steps_per_cpu_s=rate,
+                bullet_drone_steps_per_s=bullet,
+                ratio=rate / bullet,
+                first_step_s=first,
+                samples=batched[(e, n, model)]["rate"],
+            )
+        )
         table.add_row(str(e), str(n), model, f"{rate:,.0f}", f"{bullet:,.0f}", f"{rate / bullet:.0f}x", f"{first:.2f}")
     Console().print(table)
     args.output.parent.mkdir(parents=True, exist_ok=True)

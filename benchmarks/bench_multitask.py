@@ -23,8 +23,15 @@ from sb3_multicritic import MultiCriticPPO, MultiTaskEnv, similarity
 
 # rl-zoo3's tuned PPO hyperparameters for Pendulum-v1.
 HYPERPARAMETERS = dict(
-    n_steps=1024, gae_lambda=0.95, gamma=0.9, n_epochs=10, ent_coef=0.0, learning_rate=1e-3, clip_range=0.2,
-    use_sde=True, sde_sample_freq=4,
+    n_steps=1024,
+    gae_lambda=0.95,
+    gamma=0.9,
+    n_epochs=10,
+    ent_coef=0.0,
+    learning_rate=1e-3,
+    clip_range=0.2,
+    use_sde=True,
+    sde_sample_freq=4,
 )
 
 
@@ -63,11 +70,20 @@ def main() -> None:
             model.learn(args.timesteps)
             returns = evaluate(model, args.env_id, args.copies, args.episodes, seed=10_000 + seed)
             mean = returns.mean(axis=0)
-            results[critic].append(dict(seed=seed, per_copy=mean.tolist(), aggregated=float(mean.sum()),
-                                        similarity=similarity(mean), seconds=time.perf_counter() - start))
+            results[critic].append(
+                dict(
+                    seed=seed,
+                    per_copy=mean.tolist(),
+                    aggregated=float(mean.sum()),
+                    similarity=similarity(mean),
+                    seconds=time.perf_counter() - start,
+                )
+            )
 
-    table = Table(title=f"{args.copies} x {args.env_id}, {args.timesteps:,} steps, {args.seeds} seeds, "
-                        f"{args.episodes} evaluation episodes each (mean ± std over seeds)")
+    table = Table(
+        title=f"{args.copies} x {args.env_id}, {args.timesteps:,} steps, {args.seeds} seeds, "
+        f"{args.episodes} evaluation episodes each (mean ± std over seeds)"
+    )
     for column in ("critic", "mean return per copy", "aggregated", "similarity"):
         table.add_column(column, justify="right")
     summary = {}
@@ -75,15 +91,32 @@ def main() -> None:
         per_copy = np.array([run["per_copy"] for run in runs])
         aggregated = np.array([run["aggregated"] for run in runs])
         similarities = np.array([run["similarity"] for run in runs])
-        summary[critic] = dict(per_copy_mean=per_copy.mean(axis=0).tolist(), aggregated_mean=float(aggregated.mean()),
-                               aggregated_std=float(aggregated.std()), similarity_mean=float(similarities.mean()),
-                               similarity_std=float(similarities.std()))
-        table.add_row(critic, " ".join(f"{value:.0f}" for value in per_copy.mean(axis=0)),
-                      f"{aggregated.mean():.0f} ± {aggregated.std():.0f}", f"{similarities.mean():.3f} ± {similarities.std():.3f}")
+        summary[critic] = dict(
+            per_copy_mean=per_copy.mean(axis=0).tolist(),
+            aggregated_mean=float(aggregated.mean()),
+            aggregated_std=float(aggregated.std()),
+            similarity_mean=float(similarities.mean()),
+            similarity_std=float(similarities.std()),
+        )
+        table.add_row(
+            critic,
+            " ".join(f"{value:.0f}" for value in per_copy.mean(axis=0)),
+            f"{aggregated.mean():.0f} ± {aggregated.std():.0f}",
+            f"{similarities.mean():.3f} ± {similarities.std():.3f}",
+        )
     Console().print(table)
     args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps(dict(settings=vars(args) | dict(output=str(args.output)), hyperparameters=HYPERPARAMETERS,
-                                           summary=summary, runs=results), indent=2))
+    args.output.write_text(
+        json.dumps(
+            dict(
+                settings=vars(args) | dict(output=str(args.output)),
+                hyperparameters=HYPERPARAMETERS,
+                summary=summary,
+                runs=results,
+            ),
+            indent=2,
+        )
+    )
     print(f"wrote {args.output}")
 
 

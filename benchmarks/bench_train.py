@@ -48,6 +48,8 @@ ALGOS = {
 }
 #: With --logging: "multi" again with a CSV logger and FleetMetricsCallback, to measure what logging costs.
 LOGGED = "multi + CSV log + FleetMetricsCallback"
+
+
 def make_env(name: str, n_agents: int, n_envs: int, seed: int):
     """The toy env with ``n_agents`` agents, or the quadcopter navigation env with as many drones."""
     if name == "toy":
@@ -89,8 +91,16 @@ def sgemm_gflops(rows: int = 2048, width: int = 256, repeats: int = 30) -> float
     return 2 * rows * width * width / float(np.median(times)) / 1e9
 
 
-def steps_per_second(env_name: str, algo_class, algo_kwargs: dict, settings: dict, n_agents: int, timesteps: int, seed: int,
-                     logging: bool = False) -> tuple[float, float]:
+def steps_per_second(
+    env_name: str,
+    algo_class,
+    algo_kwargs: dict,
+    settings: dict,
+    n_agents: int,
+    timesteps: int,
+    seed: int,
+    logging: bool = False,
+) -> tuple[float, float]:
     """
     Steps/s of one ``learn(timesteps)`` from a fresh model (model construction excluded), its update-only ceiling,
     and the update's GFLOP/s.
@@ -124,8 +134,12 @@ def main() -> None:
     parser.add_argument("--n-steps", type=int, default=2048)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--n-epochs", type=int, default=10)
-    parser.add_argument("--arch", type=int, nargs="+", default=None, help="hidden layers of actor and critics (default: SB3's [64, 64])")
-    parser.add_argument("--shared-actor", action="store_true", help="MultiCriticPolicy's parameter-shared actor (drops SB3's PPO)")
+    parser.add_argument(
+        "--arch", type=int, nargs="+", default=None, help="hidden layers of actor and critics (default: SB3's [64, 64])"
+    )
+    parser.add_argument(
+        "--shared-actor", action="store_true", help="MultiCriticPolicy's parameter-shared actor (drops SB3's PPO)"
+    )
     parser.add_argument("--logging", action="store_true", help=f"also run {LOGGED!r}")
     parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
@@ -153,10 +167,15 @@ def main() -> None:
         for k in args.agents:
             for name, (algo_class, algo_kwargs, logging) in configs.items():
                 samples[(k, name)].append(
-                    steps_per_second(args.env, algo_class, algo_kwargs, settings, k, args.timesteps, seed=repeat, logging=logging)
+                    steps_per_second(
+                        args.env, algo_class, algo_kwargs, settings, k, args.timesteps, seed=repeat, logging=logging
+                    )
                 )
 
-    table = Table(title=f"Training steps/s, {args.env} env, {settings}, {policy_kwargs or 'SB3 default networks'}, median of {args.repeats}")
+    table = Table(
+        title=f"Training steps/s, {args.env} env, {settings}, {policy_kwargs or 'SB3 default networks'}, "
+        f"median of {args.repeats}"
+    )
     table.add_column("k agents", justify="right")
     for name in configs:
         table.add_column(f"{name} steps/s", justify="right")
@@ -174,12 +193,22 @@ def main() -> None:
         ceilings = {name: float(np.median([sample[1] for sample in samples[(k, name)]])) for name in configs}
         gflops = {name: float(np.median([sample[2] for sample in samples[(k, name)]])) for name in configs}
         ratios = {name: medians[name] / medians[reference] for name in list(configs)[1:]}
-        row = dict(n_agents=k, median_steps_per_s=medians, ratio_to=reference, ratios=ratios, update_ceiling_steps_per_s=ceilings,
-                   update_gflops=gflops,
-                   of_ceiling={name: medians[name] / ceilings[name] for name in configs}, samples={name: samples[(k, name)] for name in configs})
-        cells = [*(f"{medians[name]:,.0f}" for name in configs), *(f"{ratios[name]:.2f}x" for name in ratios),
-                 *(f"{ceilings[name]:,.0f} ({medians[name] / ceilings[name]:.0%})" for name in configs),
-                 *(f"{gflops[name]:.1f} ({gflops[name] / np.median(sgemm):.0%})" for name in configs)]
+        row = dict(
+            n_agents=k,
+            median_steps_per_s=medians,
+            ratio_to=reference,
+            ratios=ratios,
+            update_ceiling_steps_per_s=ceilings,
+            update_gflops=gflops,
+            of_ceiling={name: medians[name] / ceilings[name] for name in configs},
+            samples={name: samples[(k, name)] for name in configs},
+        )
+        cells = [
+            *(f"{medians[name]:,.0f}" for name in configs),
+            *(f"{ratios[name]:.2f}x" for name in ratios),
+            *(f"{ceilings[name]:,.0f} ({medians[name] / ceilings[name]:.0%})" for name in configs),
+            *(f"{gflops[name]:.1f} ({gflops[name] / np.median(sgemm):.0%})" for name in configs),
+        ]
         if args.logging:
             row["logging_ratio"] = medians[LOGGED] / medians["multi"]
             cells.append(f"{row['logging_ratio']:.2f}x")
@@ -191,8 +220,17 @@ def main() -> None:
     output.parent.mkdir(parents=True, exist_ok=True)
     result = dict(
         sgemm_gflops=float(np.median(sgemm)),
-        settings=dict(settings, policy_kwargs=policy_kwargs, env=args.env, timesteps=args.timesteps, repeats=args.repeats, torch_threads=1),
-        machine=dict(processor=platform.processor() or platform.machine(), python=platform.python_version(), torch=th.__version__),
+        settings=dict(
+            settings,
+            policy_kwargs=policy_kwargs,
+            env=args.env,
+            timesteps=args.timesteps,
+            repeats=args.repeats,
+            torch_threads=1,
+        ),
+        machine=dict(
+            processor=platform.processor() or platform.machine(), python=platform.python_version(), torch=th.__version__
+        ),
         rows=rows,
     )
     output.write_text(json.dumps(result, indent=2))

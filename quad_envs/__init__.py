@@ -23,4 +23,16 @@ for _env_id, _entry_point in ENV_IDS.items():
     if _env_id not in gym.registry:
         gym.register(_env_id, entry_point=_entry_point, vector_entry_point=VECTOR_ENTRY_POINTS.get(_env_id))
 
-__all__ = ["ACTION_MODELS", "ArmEnv", "COLLISION_MODES", "ENV_IDS", "WIND_MODES", "MultiQuadNavEnv", "PotentialFieldPolicy", "QuadFleetEnv", "QuadHoverEnv", "QuadrotorModel", "VECTOR_ENTRY_POINTS"]
+__all__ = [
+    "ACTION_MODELS",
+    "ArmEnv",
+    "COLLISION_MODES",
+    "ENV_IDS",
+    "WIND_MODES",
+    "MultiQuadNavEnv",
+    "PotentialFieldPolicy",
+    "QuadFleetEnv",
+    "QuadHoverEnv",
+    "QuadrotorModel",
+    "VECTOR_ENTRY_POINTS",
+]

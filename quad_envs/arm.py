@@ -60,8 +60,16 @@ class ArmEnv(gym.Env, EzPickle):
         max_joint_speed: float = 1.5,
         render_mode: str | None = None,
     ):
-        EzPickle.__init__(self, physics_hz=physics_hz, control_hz=control_hz, episode_seconds=episode_seconds, period=period,
-                          radius=radius, max_joint_speed=max_joint_speed, render_mode=render_mode)
+        EzPickle.__init__(
+            self,
+            physics_hz=physics_hz,
+            control_hz=control_hz,
+            episode_seconds=episode_seconds,
+            period=period,
+            radius=radius,
+            max_joint_speed=max_joint_speed,
+            render_mode=render_mode,
+        )
         if not isinstance(control_hz, (int, np.integer)) or control_hz < 1 or physics_hz % control_hz != 0:
             raise ValueError(f"physics_hz={physics_hz} must be a multiple of control_hz={control_hz} (positive integers)")
         if render_mode not in (None, "rgb_array"):
@@ -123,7 +131,9 @@ class ArmEnv(gym.Env, EzPickle):
         super().reset(seed=seed)
         self._steps = 0
         self._set_joints(HOME + self.np_random.uniform(-0.05, 0.05, 7))
-        self._phase_offsets = self.np_random.uniform(0.0, 2.0 * np.pi) + np.arange(len(OBJECTIVES)) * 2.0 * np.pi / len(OBJECTIVES)
+        self._phase_offsets = self.np_random.uniform(0.0, 2.0 * np.pi) + np.arange(len(OBJECTIVES)) * 2.0 * np.pi / len(
+            OBJECTIVES
+        )
         return self._observation(), self._info(np.zeros(len(OBJECTIVES)))
 
     def _info(self, rewards: np.ndarray) -> dict[str, Any]:
@@ -140,7 +150,11 @@ class ArmEnv(gym.Env, EzPickle):
             raise ValueError(f"action must be {self.action_space.shape[0]} finite numbers, got {action.tolist()}")
         velocities = (np.clip(action, -1.0, 1.0) * self.max_joint_speed).tolist()
         p.setJointMotorControlArray(
-            self.robot, self.joints, p.VELOCITY_CONTROL, targetVelocities=velocities, forces=self.max_force,
+            self.robot,
+            self.joints,
+            p.VELOCITY_CONTROL,
+            targetVelocities=velocities,
+            forces=self.max_force,
             physicsClientId=self.client,
         )
         for _ in range(self.substeps):

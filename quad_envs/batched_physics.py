@@ -32,9 +32,17 @@ _inline = nb.njit(cache=True, error_model="numpy", inline="always", fastmath=_FA
 @_inline
 def _rotation(x, y, z, w):
     """Body-to-world rotation of the xyzw quaternion, row by row (9 values)."""
-    return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
-            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
-            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+    return (
+        1.0 - 2.0 * (y * y + z * z),
+        2.0 * (x * y - w * z),
+        2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z),
+        1.0 - 2.0 * (x * x + z * z),
+        2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y),
+        2.0 * (y * z + w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    )
 
 
 @_inline
@@ -127,8 +135,24 @@ def advance_motor(state, alive, rotor_thrust, wind, substeps, dt, mass, inertia,
 
 
 @_jit
-def advance_direction(state, alive, force, attitude, wind, substeps, dt, mass, inertia, gravity, drag, allocation,
-                      mixer, torque_gains, max_thrust, rotor_thrust):
+def advance_direction(
+    state,
+    alive,
+    force,
+    attitude,
+    wind,
+    substeps,
+    dt,
+    mass,
+    inertia,
+    gravity,
+    drag,
+    allocation,
+    mixer,
+    torque_gains,
+    max_thrust,
+    rotor_thrust,
+):
     """
     One control step of the direction action model: the attitude loop of
     :meth:`quad_envs.controllers.VelocityController.rotor_thrusts` and the body wrench at every substep.
@@ -182,23 +206,50 @@ class BatchedPhysics:
     def contact_pairs(self, e: int) -> set[tuple[int, int]]:
         raise NotImplementedError("the batched physics has no contacts: collision_model='sphere' only")
 
-    def advance_motor(self, state: np.ndarray, alive: np.ndarray, rotor_thrust: np.ndarray, wind: np.ndarray,
-                      substeps: int) -> None:
+    def advance_motor(
+        self, state: np.ndarray, alive: np.ndarray, rotor_thrust: np.ndarray, wind: np.ndarray, substeps: int
+    ) -> None:
         """Rotor thrusts (E, N, 4) and drag held over ``substeps``; ``state`` (E, N, 13) updated in place."""
         m = self.model
-        advance_motor(state.reshape(-1, 13), alive.reshape(-1), np.ascontiguousarray(rotor_thrust).reshape(-1, 4),
-                      np.ascontiguousarray(wind).reshape(-1, 3), substeps, self.dt, m.mass, self.inertia, m.gravity,
-                      self.drag, self.allocation)
+        advance_motor(
+            state.reshape(-1, 13),
+            alive.reshape(-1),
+            np.ascontiguousarray(rotor_thrust).reshape(-1, 4),
+            np.ascontiguousarray(wind).reshape(-1, 3),
+            substeps,
+            self.dt,
+            m.mass,
+            self.inertia,
+            m.gravity,
+            self.drag,
+            self.allocation,
+        )
 
-    def advance_direction(self, state: np.ndarray, alive: np.ndarray, controller, wind: np.ndarray, substeps: int) -> np.ndarray:
+    def advance_direction(
+        self, state: np.ndarray, alive: np.ndarray, controller, wind: np.ndarray, substeps: int
+    ) -> np.ndarray:
         """
         The attitude loop of ``controller`` (a planned :class:`~quad_envs.controllers.VelocityController` over the
         E x N drones) at every substep; returns the last substep's rotor thrusts, (E, N, 4).
         """
         m = self.model
         rotor = np.zeros(state.shape[:-1] + (4,))
-        advance_direction(state.reshape(-1, 13), alive.reshape(-1), np.ascontiguousarray(controller.force),
-                          np.ascontiguousarray(controller.attitude), np.ascontiguousarray(wind).reshape(-1, 3), substeps,
-                          self.dt, m.mass, self.inertia, m.gravity, self.drag, self.allocation, controller.mixer,
-                          controller.torque_gains, m.max_rotor_thrust, rotor.reshape(-1, 4))
+        advance_direction(
+            state.reshape(-1, 13),
+            alive.reshape(-1),
+            np.ascontiguousarray(controller.force),
+            np.ascontiguousarray(controller.attitude),
+            np.ascontiguousarray(wind).reshape(-1, 3),
+            substeps,
+            self.dt,
+            m.mass,
+            self.inertia,
+            m.gravity,
+            self.drag,
+            self.allocation,
+            controller.mixer,
+            controller.torque_gains,
+            m.max_rotor_thrust,
+            rotor.reshape(-1, 4),
+        )
         return rotor

@@ -12,8 +12,18 @@ from quad_envs.model import QuadrotorModel
 PARKING = np.array([0.0, 0.0, -1000.0])
 
 _PALETTE = np.array(
-    [[0.12, 0.47, 0.71], [1.0, 0.5, 0.05], [0.17, 0.63, 0.17], [0.84, 0.15, 0.16], [0.58, 0.4, 0.74],
-     [0.55, 0.34, 0.29], [0.89, 0.47, 0.76], [0.5, 0.5, 0.5], [0.74, 0.74, 0.13], [0.09, 0.75, 0.81]]
+    [
+        [0.12, 0.47, 0.71],
+        [1.0, 0.5, 0.05],
+        [0.17, 0.63, 0.17],
+        [0.84, 0.15, 0.16],
+        [0.58, 0.4, 0.74],
+        [0.55, 0.34, 0.29],
+        [0.89, 0.47, 0.76],
+        [0.5, 0.5, 0.5],
+        [0.74, 0.74, 0.13],
+        [0.09, 0.75, 0.81],
+    ]
 )
 
 
@@ -41,8 +51,11 @@ class BulletFleet:
         plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
         # A thin box draws the ground (Bullet has no default visual for planes).
         ground_visual = p.createVisualShape(
-            p.GEOM_BOX, halfExtents=[20.0, 20.0, 0.001], visualFramePosition=[0.0, 0.0, -0.001],
-            rgbaColor=[0.85, 0.85, 0.85, 1.0], physicsClientId=cid,
+            p.GEOM_BOX,
+            halfExtents=[20.0, 20.0, 0.001],
+            visualFramePosition=[0.0, 0.0, -0.001],
+            rgbaColor=[0.85, 0.85, 0.85, 1.0],
+            physicsClientId=cid,
         )
         self.ground = p.createMultiBody(0, plane, ground_visual, physicsClientId=cid)
         sphere = p.createCollisionShape(p.GEOM_SPHERE, radius=model.collision_radius, physicsClientId=cid)
@@ -51,7 +64,9 @@ class BulletFleet:
         for i in range(n_drones):
             color = [*_PALETTE[i % len(_PALETTE)], 1.0]
             visual = p.createVisualShape(p.GEOM_BOX, halfExtents=[half, half, 0.008], rgbaColor=color, physicsClientId=cid)
-            body = p.createMultiBody(model.mass, sphere, visual, (PARKING + [10.0 * i, 0.0, 0.0]).tolist(), physicsClientId=cid)
+            body = p.createMultiBody(
+                model.mass, sphere, visual, (PARKING + [10.0 * i, 0.0, 0.0]).tolist(), physicsClientId=cid
+            )
             p.changeDynamics(
                 body, -1, linearDamping=0.0, angularDamping=0.0, localInertiaDiagonal=list(model.inertia), physicsClientId=cid
             )
@@ -168,7 +183,9 @@ class BulletPhysics:
             force += np.matmul(aero[:, None, :], rot)[:, 0]
         return force.tolist(), torque.tolist()
 
-    def advance_motor(self, state: np.ndarray, alive: np.ndarray, rotor_thrust: np.ndarray, wind: np.ndarray, substeps: int) -> None:
+    def advance_motor(
+        self, state: np.ndarray, alive: np.ndarray, rotor_thrust: np.ndarray, wind: np.ndarray, substeps: int
+    ) -> None:
         """Rotor thrusts (1, N, 4) and drag held over ``substeps``; ``state`` (1, N, 13) read back from Bullet."""
         active = _indices(alive[0])
         forces, torques = self.body_wrench(state[0], rotor_thrust[0], wind[0], rotation_matrices(state[0, :, 3:7]))
@@ -177,7 +194,9 @@ class BulletPhysics:
             self.fleet.step()
         state[0] = self.fleet.states(active)
 
-    def advance_direction(self, state: np.ndarray, alive: np.ndarray, controller, wind: np.ndarray, substeps: int) -> np.ndarray:
+    def advance_direction(
+        self, state: np.ndarray, alive: np.ndarray, controller, wind: np.ndarray, substeps: int
+    ) -> np.ndarray:
         """The attitude loop of the planned ``controller`` at every substep; returns the last rotor thrusts (1, N, 4)."""
         s, active = state[0], _indices(alive[0])
         for _ in range(substeps):

@@ -13,11 +13,24 @@ def _quadratic_form() -> np.ndarray:
     c = np.zeros((4, 4, 3, 3))
     x, y, z, w = range(4)
     for (a, b), (i, j), factor in [
-        ((y, y), (0, 0), -2), ((z, z), (0, 0), -2), ((x, y), (0, 1), 2), ((w, z), (0, 1), -2),
-        ((x, z), (0, 2), 2), ((w, y), (0, 2), 2), ((x, y), (1, 0), 2), ((w, z), (1, 0), 2),
-        ((x, x), (1, 1), -2), ((z, z), (1, 1), -2), ((y, z), (1, 2), 2), ((w, x), (1, 2), -2),
-        ((x, z), (2, 0), 2), ((w, y), (2, 0), -2), ((y, z), (2, 1), 2), ((w, x), (2, 1), 2),
-        ((x, x), (2, 2), -2), ((y, y), (2, 2), -2),
+        ((y, y), (0, 0), -2),
+        ((z, z), (0, 0), -2),
+        ((x, y), (0, 1), 2),
+        ((w, z), (0, 1), -2),
+        ((x, z), (0, 2), 2),
+        ((w, y), (0, 2), 2),
+        ((x, y), (1, 0), 2),
+        ((w, z), (1, 0), 2),
+        ((x, x), (1, 1), -2),
+        ((z, z), (1, 1), -2),
+        ((y, z), (1, 2), 2),
+        ((w, x), (1, 2), -2),
+        ((x, z), (2, 0), 2),
+        ((w, y), (2, 0), -2),
+        ((y, z), (2, 1), 2),
+        ((w, x), (2, 1), 2),
+        ((x, x), (2, 2), -2),
+        ((y, y), (2, 2), -2),
     ]:
         c[a, b, i, j] += factor
     return c.reshape(16, 9)
@@ -85,10 +98,29 @@ class VelocityController:
         :param vel: (n, 3) world-frame velocities
         """
         m = self.model
-        limits = np.array([m.gravity * np.tan(self.max_tilt), -0.6 * m.gravity, (m.thrust_to_weight * np.cos(self.max_tilt) - 1.0) * m.gravity])
-        plan_drones(np.ascontiguousarray(command, dtype=float), dt, np.ascontiguousarray(pos), np.ascontiguousarray(vel),
-                    self.max_speed, self.kp, self.kv, self.max_reference_error, limits, m.mass, m.gravity,
-                    self.reference, self.force, self.attitude)
+        limits = np.array(
+            [
+                m.gravity * np.tan(self.max_tilt),
+                -0.6 * m.gravity,
+                (m.thrust_to_weight * np.cos(self.max_tilt) - 1.0) * m.gravity,
+            ]
+        )
+        plan_drones(
+            np.ascontiguousarray(command, dtype=float),
+            dt,
+            np.ascontiguousarray(pos),
+            np.ascontiguousarray(vel),
+            self.max_speed,
+            self.kp,
+            self.kv,
+            self.max_reference_error,
+            limits,
+            m.mass,
+            m.gravity,
+            self.reference,
+            self.force,
+            self.attitude,
+        )
 
     def rotor_thrusts(self, rot: np.ndarray, ang_vel: np.ndarray) -> np.ndarray:
         """
@@ -99,8 +131,16 @@ class VelocityController:
         :return: (n, 4) rotor thrusts, N
         """
         out = np.empty((len(rot), 4))
-        _rotor_thrusts(np.ascontiguousarray(rot).reshape(-1, 9), np.ascontiguousarray(ang_vel), self.force, self.attitude,
-                       self.torque_gains, self.mixer, self.model.max_rotor_thrust, out)
+        _rotor_thrusts(
+            np.ascontiguousarray(rot).reshape(-1, 9),
+            np.ascontiguousarray(ang_vel),
+            self.force,
+            self.attitude,
+            self.torque_gains,
+            self.mixer,
+            self.model.max_rotor_thrust,
+            out,
+        )
         return out
 
 
@@ -108,8 +148,9 @@ _inline = nb.njit(cache=True, error_model="numpy", inline="always")
 
 
 @nb.njit(cache=True, error_model="numpy")
-def plan_drones(command, dt, pos, vel, max_speed, kp, kv, max_reference_error, limits, mass, gravity,
-                reference, force, attitude):
+def plan_drones(
+    command, dt, pos, vel, max_speed, kp, kv, max_reference_error, limits, mass, gravity, reference, force, attitude
+):
     """
     The outer loop of :class:`VelocityController` for each drone: the reference position integrates the
     commanded velocity (never more than ``max_reference_error`` ahead), a PD law gives the desired acceleration
@@ -173,5 +214,6 @@ def attitude_rotor_thrusts(r, wx, wy, wz, f, d, g, x, max_thrust):
 def _rotor_thrusts(rot, ang_vel, force, attitude, gains, mixer, max_thrust, out):
     for m in range(len(rot)):
         r = (rot[m, 0], rot[m, 1], rot[m, 2], rot[m, 3], rot[m, 4], rot[m, 5], rot[m, 6], rot[m, 7], rot[m, 8])
-        out[m] = attitude_rotor_thrusts(r, ang_vel[m, 0], ang_vel[m, 1], ang_vel[m, 2], force[m], attitude[m], gains,
-                                        mixer, max_thrust)
+        out[m] = attitude_rotor_thrusts(
+            r, ang_vel[m, 0], ang_vel[m, 1], ang_vel[m, 2], force[m], attitude[m], gains, mixer, max_thrust
+        )

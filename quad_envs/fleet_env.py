@@ -35,9 +35,15 @@ class QuadFleetEnv(gym.Env, EzPickle):
         check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         self.render_mode, self.render_size = render_mode, tuple(render_size)
         task = self.task_class(1, None, **task_kwargs)  # the settings are checked before Bullet starts
-        task.physics = BulletPhysics(self.model, task.n_drones, task.physics_hz, task.drag_coefficient, gui=render_mode == "human")
+        task.physics = BulletPhysics(
+            self.model, task.n_drones, task.physics_hz, task.drag_coefficient, gui=render_mode == "human"
+        )
         self.task = task
-        self.action_space, self.observation_space, self.reward_space = task.action_space, task.observation_space, task.reward_space
+        self.action_space, self.observation_space, self.reward_space = (
+            task.action_space,
+            task.observation_space,
+            task.reward_space,
+        )
         self._target_markers: list[int] | None = None
 
     def __getattr__(self, name: str) -> Any:
@@ -115,7 +121,9 @@ class QuadFleetEnv(gym.Env, EzPickle):
         import pybullet as p
 
         for marker, target in zip(self._target_markers, self.targets):  # type: ignore[arg-type]
-            p.resetBasePositionAndOrientation(marker, target.tolist(), (0, 0, 0, 1), physicsClientId=self.task.physics.fleet.client)
+            p.resetBasePositionAndOrientation(
+                marker, target.tolist(), (0, 0, 0, 1), physicsClientId=self.task.physics.fleet.client
+            )
 
     def render(self) -> np.ndarray | None:
         """``"rgb_array"``: an (h, w, 3) uint8 frame from Bullet's TinyRenderer; ``"human"``: the GUI shows it."""

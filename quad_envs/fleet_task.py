@@ -39,7 +39,8 @@ class FleetTask:
 
     :param n_envs: number of envs (1 for the Bullet env)
     :param physics: the backend that moves the drones, with ``place(e, i, position)``, ``park(e, i)``,
-        ``place_fleets(envs, starts, present)``, ``advance_motor``, ``advance_direction`` and ``contact_pairs(e)`` (see :class:`quad_envs.bullet.BulletPhysics`)
+        ``place_fleets(envs, starts, present)``, ``advance_motor``, ``advance_direction`` and ``contact_pairs(e)``
+        (see :class:`quad_envs.bullet.BulletPhysics`)
     """
 
     model = QuadrotorModel()
@@ -65,10 +66,20 @@ class FleetTask:
         arena_height: float = 3.0,
         max_speed: float = 1.0,
     ):
-        self.validate(n_drones=n_drones, action_model=action_model, physics_hz=physics_hz, control_hz=control_hz,
-                      episode_seconds=episode_seconds, wind=wind, drag_coefficient=drag_coefficient,
-                      collision_mode=collision_mode, collision_model=collision_model, safety_radius=safety_radius,
-                      arena_height=arena_height, max_speed=max_speed)
+        self.validate(
+            n_drones=n_drones,
+            action_model=action_model,
+            physics_hz=physics_hz,
+            control_hz=control_hz,
+            episode_seconds=episode_seconds,
+            wind=wind,
+            drag_coefficient=drag_coefficient,
+            collision_mode=collision_mode,
+            collision_model=collision_model,
+            safety_radius=safety_radius,
+            arena_height=arena_height,
+            max_speed=max_speed,
+        )
         n = self.n_drones = int(n_drones)
         self.n_envs = int(n_envs)
         self.physics = physics
@@ -94,10 +105,15 @@ class FleetTask:
         E = self.n_envs
         self.controller = VelocityController(self.model, E * n, max_speed=max_speed)
         self.wind = WindModel(wind, wind_strength, n, E)
-        self._inverse_obs_scale = 1.0 / np.concatenate([
-            [self.arena_half_width] * 2 + [self.arena_height], [3.0] * 3, [np.pi] * 3, [10.0] * 3,
-            [2.0 * self.arena_half_width] * 2 + [self.arena_height],
-        ])
+        self._inverse_obs_scale = 1.0 / np.concatenate(
+            [
+                [self.arena_half_width] * 2 + [self.arena_height],
+                [3.0] * 3,
+                [np.pi] * 3,
+                [10.0] * 3,
+                [2.0 * self.arena_half_width] * 2 + [self.arena_height],
+            ]
+        )
         self.pair_rows, self.pair_cols = np.triu_indices(n, k=1)
         # (P, N): +1 at both drones of each pair, so that (E, P) @ incidence sums a pair quantity per drone.
         self._incidence = np.zeros((len(self.pair_rows), n))
@@ -112,8 +128,20 @@ class FleetTask:
         self.distance = np.zeros((E, n))
 
     @staticmethod
-    def validate(n_drones, action_model, physics_hz, control_hz, episode_seconds, wind, drag_coefficient,
-                 collision_mode, collision_model, safety_radius, arena_height, max_speed) -> None:
+    def validate(
+        n_drones,
+        action_model,
+        physics_hz,
+        control_hz,
+        episode_seconds,
+        wind,
+        drag_coefficient,
+        collision_mode,
+        collision_model,
+        safety_radius,
+        arena_height,
+        max_speed,
+    ) -> None:
         """:raises ValueError: naming the first setting that is impossible and what it must be"""
         check_choice("action_model", action_model, ACTION_MODELS)
         check_choice("wind", wind, WIND_MODES)
@@ -128,8 +156,12 @@ class FleetTask:
             raise ValueError(
                 f"physics_hz={physics_hz} must be a multiple of control_hz={control_hz} (e.g. 240 and 30, 48 or 240)"
             )
-        for name, value in (("episode_seconds", episode_seconds), ("safety_radius", safety_radius), ("max_speed", max_speed),
-                            ("arena_height", arena_height)):
+        for name, value in (
+            ("episode_seconds", episode_seconds),
+            ("safety_radius", safety_radius),
+            ("max_speed", max_speed),
+            ("arena_height", arena_height),
+        ):
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
         if not np.isfinite(drag_coefficient) or drag_coefficient < 0:
@@ -151,7 +183,9 @@ class FleetTask:
         """
         raise NotImplementedError
 
-    def rewards(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    def rewards(
+        self, previous_distance: np.ndarray, events: dict[str, np.ndarray]
+    ) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """
         The step's reward terms (:meth:`reward_terms`, zero for drones not alive) and their sum per drone, (E, N)
         float32; a task may compute both at once instead.
@@ -199,7 +233,11 @@ class FleetTask:
         and vector to its target, scaled and clipped (:func:`~quad_envs.task_kernels.own_observation`), in the first
         15 of the D values a drone has in the observation space.
         """
-        state, targets, alive = (self.state, self.targets, self.alive) if envs is None else (self.state[envs], self.targets[envs], self.alive[envs])
+        state, targets, alive = (
+            (self.state, self.targets, self.alive)
+            if envs is None
+            else (self.state[envs], self.targets[envs], self.alive[envs])
+        )
         out = np.empty((len(state), self.n_drones, self.observation_space.shape[0] // self.n_drones), dtype=np.float32)
         own_observation(state, targets, alive, self._inverse_obs_scale, out)
         return out
@@ -259,9 +297,17 @@ class FleetTask:
     def reset_info(self) -> dict[str, Any]:
         """The info of a reset: as a step's with zero rewards and no events."""
         none = np.zeros((self.n_envs, self.n_drones), dtype=bool)
-        return self.info(np.zeros((self.n_envs, self.n_drones), dtype=np.float32), {}, none, none, np.zeros((self.n_envs, len(self.pair_rows)), dtype=bool))
+        return self.info(
+            np.zeros((self.n_envs, self.n_drones), dtype=np.float32),
+            {},
+            none,
+            none,
+            np.zeros((self.n_envs, len(self.pair_rows)), dtype=bool),
+        )
 
-    def step(self, action: np.ndarray, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    def step(
+        self, action: np.ndarray, rngs: Sequence[np.random.Generator]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """
         One control step of every env.
 
@@ -272,10 +318,15 @@ class FleetTask:
         E, n = self.n_envs, self.n_drones
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (E, *self.action_space.shape):
-            raise ValueError(f"action has shape {action.shape[1:] if E == 1 else action.shape}, expected "
-                             f"{self.action_space.shape if E == 1 else (E, *self.action_space.shape)}")
+            raise ValueError(
+                f"action has shape {action.shape[1:] if E == 1 else action.shape}, expected "
+                f"{self.action_space.shape if E == 1 else (E, *self.action_space.shape)}"
+            )
         if not np.isfinite(action).all():
-            raise ValueError(f"action contains NaN or inf: {action.tolist() if action.size <= 64 else 'at ' + str(np.argwhere(~np.isfinite(action))[0])}")
+            raise ValueError(
+                "action contains NaN or inf: "
+                f"{action.tolist() if action.size <= 64 else 'at ' + str(np.argwhere(~np.isfinite(action))[0])}"
+            )
         commands = np.clip(action, -1.0, 1.0).reshape(E, n, self.action_dim)
         previous_distance = self.distance
 
@@ -284,8 +335,9 @@ class FleetTask:
             self.rotor_thrust = self.model.rotor_thrust(commands)
             self.physics.advance_motor(self.state, self.alive, self.rotor_thrust, wind, self.substeps)
         else:
-            self.controller.plan(commands.reshape(-1, 3), 1.0 / self.control_hz, self.positions.reshape(-1, 3),
-                                 self.velocities.reshape(-1, 3))
+            self.controller.plan(
+                commands.reshape(-1, 3), 1.0 / self.control_hz, self.positions.reshape(-1, 3), self.velocities.reshape(-1, 3)
+            )
             self.rotor_thrust = self.physics.advance_direction(self.state, self.alive, self.controller, wind, self.substeps)
         self.steps += 1
 
@@ -324,9 +376,23 @@ class FleetTask:
         collided, crashed, tilt = np.empty((E, n), dtype=bool), np.empty((E, n), dtype=bool), np.empty((E, n))
         self.distance = np.empty((E, n))  # a new array: the step's info and previous_distance keep theirs
         spheres = 2.0 * self.safety_radius if self.collision_model in ("sphere", "both") else -np.inf
-        step_events(self.state, self.targets, self.alive, self.pair_rows, self.pair_cols, spheres, self.arena_half_width,
-                    self.arena_height, self.model.collision_radius + 0.02, self.distance, pair_distance, pair_collided,
-                    collided, crashed, tilt)
+        step_events(
+            self.state,
+            self.targets,
+            self.alive,
+            self.pair_rows,
+            self.pair_cols,
+            spheres,
+            self.arena_half_width,
+            self.arena_height,
+            self.model.collision_radius + 0.02,
+            self.distance,
+            pair_distance,
+            pair_collided,
+            collided,
+            crashed,
+            tilt,
+        )
         if self.collision_model in ("bullet", "both"):
             index = {pair: p for p, pair in enumerate(zip(self.pair_rows.tolist(), self.pair_cols.tolist()))}
             pair_alive = self.pair_alive()

@@ -44,13 +44,30 @@ def draw_separated(rng: np.random.Generator, n: int, low: np.ndarray, high: np.n
 class NavigationTask(FleetTask):
     """The navigation task over arrays with an env axis: see :class:`MultiQuadNavEnv` for its description."""
 
-    def __init__(self, n_envs: int, physics: Any, proximity_margin: float = 0.2, proximity_penalty: float = 1.0,
-                 proximity_horizon: float = 0.0, collision_penalty: float = 10.0, observe_neighbors: int = 0,
-                 swap_probability: float = 0.0, **kwargs: Any):
-        if isinstance(observe_neighbors, (bool, np.bool_)) or not isinstance(observe_neighbors, (int, np.integer)) or observe_neighbors < 0:
+    def __init__(
+        self,
+        n_envs: int,
+        physics: Any,
+        proximity_margin: float = 0.2,
+        proximity_penalty: float = 1.0,
+        proximity_horizon: float = 0.0,
+        collision_penalty: float = 10.0,
+        observe_neighbors: int = 0,
+        swap_probability: float = 0.0,
+        **kwargs: Any,
+    ):
+        if (
+            isinstance(observe_neighbors, (bool, np.bool_))
+            or not isinstance(observe_neighbors, (int, np.integer))
+            or observe_neighbors < 0
+        ):
             raise ValueError(f"observe_neighbors must be an integer >= 0, got {observe_neighbors!r}")
-        for name, value in (("proximity_margin", proximity_margin), ("proximity_penalty", proximity_penalty),
-                            ("proximity_horizon", proximity_horizon), ("collision_penalty", collision_penalty)):
+        for name, value in (
+            ("proximity_margin", proximity_margin),
+            ("proximity_penalty", proximity_penalty),
+            ("proximity_horizon", proximity_horizon),
+            ("collision_penalty", collision_penalty),
+        ):
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         if not 0.0 <= swap_probability <= 1.0:
@@ -77,13 +94,34 @@ class NavigationTask(FleetTask):
             targets = low + high - starts  # the starts mirrored through the centre of the box
         return starts, targets
 
-    def rewards(self, previous_distance: np.ndarray, events: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    def rewards(
+        self, previous_distance: np.ndarray, events: dict[str, np.ndarray]
+    ) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """The reward terms and their sums, at once (:func:`~quad_envs.task_kernels.navigation_rewards`)."""
-        terms, rewards = np.empty((len(NAVIGATION_TERMS), self.n_envs, self.n_drones)), np.empty((self.n_envs, self.n_drones), np.float32)
-        navigation_rewards(self.state, self.alive, previous_distance, self.distance, self.pair_rows, self.pair_cols,
-                           events["pair_distance"], events["collided"], events["crashed"], events["tilt"], self.target_radius,
-                           2.0 * self.safety_radius, self.proximity_margin, self.proximity_penalty, self.proximity_horizon,
-                           self.collision_penalty, terms, rewards)
+        terms, rewards = (
+            np.empty((len(NAVIGATION_TERMS), self.n_envs, self.n_drones)),
+            np.empty((self.n_envs, self.n_drones), np.float32),
+        )
+        navigation_rewards(
+            self.state,
+            self.alive,
+            previous_distance,
+            self.distance,
+            self.pair_rows,
+            self.pair_cols,
+            events["pair_distance"],
+            events["collided"],
+            events["crashed"],
+            events["tilt"],
+            self.target_radius,
+            2.0 * self.safety_radius,
+            self.proximity_margin,
+            self.proximity_penalty,
+            self.proximity_horizon,
+            self.collision_penalty,
+            terms,
+            rewards,
+        )
         return dict(zip(NAVIGATION_TERMS, terms)), rewards
 
     def observation(self, envs: np.ndarray | None = None) -> np.ndarray:
@@ -97,7 +135,9 @@ class NavigationTask(FleetTask):
     def scripted_actions(self) -> np.ndarray:
         """(E, N 3) the actions :class:`PotentialFieldPolicy` (default settings) takes in every env."""
         if self.action_model != "direction":
-            raise ValueError(f"the scripted fleet flies direction commands: it needs action_model='direction', got {self.action_model!r}")
+            raise ValueError(
+                f"the scripted fleet flies direction commands: it needs action_model='direction', got {self.action_model!r}"
+            )
         return potential_field_actions(self.positions, self.targets, self.alive).reshape(self.n_envs, -1)
 
 
@@ -167,8 +207,14 @@ class MultiQuadNavEnv(QuadFleetEnv):
         return self.task.scripted_actions()[0].astype(np.float32)
 
 
-def potential_field_actions(positions: np.ndarray, targets: np.ndarray, alive: np.ndarray, gain: float = 3.0,
-                            radius: float = 0.8, slow_radius: float = 1.0 / 3.0) -> np.ndarray:
+def potential_field_actions(
+    positions: np.ndarray,
+    targets: np.ndarray,
+    alive: np.ndarray,
+    gain: float = 3.0,
+    radius: float = 0.8,
+    slow_radius: float = 1.0 / 3.0,
+) -> np.ndarray:
     """
     The direction commands of :class:`PotentialFieldPolicy` for arrays of envs.
 
@@ -207,7 +253,11 @@ class PotentialFieldPolicy:
             raise ValueError(f"PotentialFieldPolicy needs a MultiQuadNavEnv with action_model='direction', got {env!r}")
         self.env, self.gain, self.radius, self.slow_radius = env, float(gain), float(radius), float(slow_radius)
 
-    def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, None]:
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, None]:
         env = self.env
-        command = potential_field_actions(env.positions[None], env.targets[None], env.alive[None], self.gain, self.radius, self.slow_radius)
+        command = potential_field_actions(
+            env.positions[None], env.targets[None], env.alive[None], self.gain, self.radius, self.slow_radius
+        )
         return command.reshape(env.action_space.shape), None

@@ -46,10 +46,23 @@ def own_observation(state, targets, alive, inverse_scale, out):
             x, y, z, w = s[3], s[4], s[5], s[6]
             sine_pitch = 2.0 * (w * y - z * x)
             sine_pitch = 1.0 if sine_pitch > 1.0 else (-1.0 if sine_pitch < -1.0 else sine_pitch)
-            values = (s[0], s[1], s[2], s[7], s[8], s[9],
-                      math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)), math.asin(sine_pitch),
-                      math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
-                      s[10], s[11], s[12], t[0] - s[0], t[1] - s[1], t[2] - s[2])
+            values = (
+                s[0],
+                s[1],
+                s[2],
+                s[7],
+                s[8],
+                s[9],
+                math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+                math.asin(sine_pitch),
+                math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+                s[10],
+                s[11],
+                s[12],
+                t[0] - s[0],
+                t[1] - s[1],
+                t[2] - s[2],
+            )
             for j in range(15):
                 o[j] = _clip1(values[j] * inverse_scale[j])
 
@@ -101,8 +114,23 @@ def neighbor_observation(state, alive, k, position_scale, velocity_scale, out):
 
 
 @_jit
-def step_events(state, targets, alive, pair_rows, pair_cols, collision_distance, arena_half_width, arena_height,
-                lowest, distance, pair_distance, pair_collided, collided, crashed, tilt):
+def step_events(
+    state,
+    targets,
+    alive,
+    pair_rows,
+    pair_cols,
+    collision_distance,
+    arena_half_width,
+    arena_height,
+    lowest,
+    distance,
+    pair_distance,
+    pair_collided,
+    collided,
+    crashed,
+    tilt,
+):
     """
     The events of a step: distances to the targets, between the drones of each pair and the sphere collisions of
     alive pairs; crashes (on the ground, out of the arena, flipped, non-finite state) of alive drones.
@@ -176,9 +204,26 @@ NAVIGATION_TERMS = ("progress", "target", "proximity", "collision", "crash", "at
 
 
 @_jit
-def navigation_rewards(state, alive, previous_distance, distance, pair_rows, pair_cols, pair_distance, collided, crashed,
-                       tilt, target_radius, collision_distance, proximity_margin, proximity_penalty, proximity_horizon,
-                       collision_penalty, terms, rewards):
+def navigation_rewards(
+    state,
+    alive,
+    previous_distance,
+    distance,
+    pair_rows,
+    pair_cols,
+    pair_distance,
+    collided,
+    crashed,
+    tilt,
+    target_radius,
+    collision_distance,
+    proximity_margin,
+    proximity_penalty,
+    proximity_horizon,
+    collision_penalty,
+    terms,
+    rewards,
+):
     """
     The navigation task's reward terms (see :class:`quad_envs.MultiQuadNavEnv`) of every alive drone, zero for
     the others, and their sum.

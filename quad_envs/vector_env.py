@@ -43,12 +43,16 @@ class QuadFleetVectorEnv(VectorEnv):
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if render_mode is not None:
-            raise ValueError(f"render_mode={render_mode!r}: the batched env does not render; render with the Bullet env, "
-                             "gymnasium.make(env_id, render_mode=...)")
+            raise ValueError(
+                f"render_mode={render_mode!r}: the batched env does not render; render with the Bullet env, "
+                "gymnasium.make(env_id, render_mode=...)"
+            )
         collision_model = task_kwargs.setdefault("collision_model", "sphere")
         if collision_model != "sphere":
-            raise ValueError(f"collision_model={collision_model!r} needs Bullet's contacts: the batched env has the sphere "
-                             "model only; use the Bullet env, gymnasium.make(env_id, ...), for contacts")
+            raise ValueError(
+                f"collision_model={collision_model!r} needs Bullet's contacts: the batched env has the sphere "
+                "model only; use the Bullet env, gymnasium.make(env_id, ...), for contacts"
+            )
         self.task = task = self.task_class(int(num_envs), None, **task_kwargs)
         task.physics = BatchedPhysics(task.model, task.physics_hz, task.drag_coefficient)
         self.num_envs = int(num_envs)
@@ -66,7 +70,9 @@ class QuadFleetVectorEnv(VectorEnv):
             raise AttributeError(name)
         return getattr(task, name)
 
-    def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         if seed is not None:
             seeds = [seed + e for e in range(self.num_envs)] if np.isscalar(seed) else list(seed)
             if len(seeds) != self.num_envs:

@@ -79,7 +79,9 @@ class WindModel:
             self._next_draw[e] = 0
         if self.mode == "turbulence":
             decay = math.exp(-dt / self.correlation_time)
-            _turbulence_step(self.velocity, self._draws, self._next_draw, decay, self._turbulence_scale * math.sqrt(1.0 - decay * decay))
+            _turbulence_step(
+                self.velocity, self._draws, self._next_draw, decay, self._turbulence_scale * math.sqrt(1.0 - decay * decay)
+            )
             return self.velocity
         draw = self._draws[self._envs, self._next_draw]
         self._next_draw += 1
@@ -89,7 +91,9 @@ class WindModel:
                 slot = np.argmax(self._gust_age[arrives], axis=1)  # a free slot (inf), else the oldest gust
                 angle = 2.0 * np.pi * draw[arrives, 1]
                 self._gust_age[arrives, slot] = 0.0
-                self._gust_peak[arrives, slot] = self.strength * np.stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)], 1)
+                self._gust_peak[arrives, slot] = self.strength * np.stack(
+                    [np.cos(angle), np.sin(angle), np.zeros_like(angle)], 1
+                )
             self._gust_age += dt
             self._gust_age[self._gust_age >= 1.0] = np.inf
             blowing = np.isfinite(self._gust_age)

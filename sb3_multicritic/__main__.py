@@ -48,14 +48,20 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--n-drones", type=int, default=4)
     parser.add_argument("--timesteps", type=int, default=60_000)
     parser.add_argument("--n-envs", type=int, default=None, help="default: the config's n_envs")
-    parser.add_argument("--expert-steps", type=int, default=None, help="expert steps of the warm start (default: the config's)")
+    parser.add_argument(
+        "--expert-steps", type=int, default=None, help="expert steps of the warm start (default: the config's)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=Path, default=Path("runs/mcppo_nav4"))
     parser.add_argument("--force", action="store_true", help="retrain even if --output holds a complete model")
     add_debug_flag(parser)
     args = parser.parse_args(argv)
-    for flag, value in (("--timesteps", args.timesteps), ("--n-envs", args.n_envs), ("--n-drones", args.n_drones),
-                        ("--expert-steps", args.expert_steps)):
+    for flag, value in (
+        ("--timesteps", args.timesteps),
+        ("--n-envs", args.n_envs),
+        ("--n-drones", args.n_drones),
+        ("--expert-steps", args.expert_steps),
+    ):
         if value is not None and value < 1:
             parser.error(f"{flag} must be a positive integer, got {value}")
     configure_cpu_training()
@@ -72,8 +78,14 @@ def main(argv: list[str] | None = None) -> None:
             callback.verbose = max(callback.verbose, 1)
     n_envs = args.n_envs or config_envs
     env_kwargs = {**zoo_env_kwargs(ENV_ID), "n_drones": args.n_drones}
-    settings = dict(critic=args.critic, n_drones=args.n_drones, timesteps=args.timesteps, n_envs=n_envs,
-                    expert_steps=args.expert_steps, seed=args.seed)
+    settings = dict(
+        critic=args.critic,
+        n_drones=args.n_drones,
+        timesteps=args.timesteps,
+        n_envs=n_envs,
+        expert_steps=args.expert_steps,
+        seed=args.seed,
+    )
     output = args.output
     kept = _complete_model(output, settings, force=args.force, error=parser.error)
     if kept is not None:
@@ -81,8 +93,12 @@ def main(argv: list[str] | None = None) -> None:
         model = kept
     else:
         model = _train(output, settings, hyperparams, callbacks, env_kwargs, vectorization_mode, console, restart=args.force)
-    curve = plot_learning_curves_from_logs({args.critic: [progress_rows(output)]}, "rollout/aggregated_reward",
-                                           output / "learning_curve.png", title=f"{ENV_ID}, {args.n_drones} drones")
+    curve = plot_learning_curves_from_logs(
+        {args.critic: [progress_rows(output)]},
+        "rollout/aggregated_reward",
+        output / "learning_curve.png",
+        title=f"{ENV_ID}, {args.n_drones} drones",
+    )
     replay_env = gym.make(ENV_ID, render_mode="rgb_array", render_size=(320, 240), **env_kwargs)
     episode = replay(model, replay_env, gif=output / "replay.gif", png=output / "trajectories.png", seed=args.seed + 1000)
     at_target, collided = episode["info"]["at_target"], bool(episode["info"]["collided"].any())
@@ -93,8 +109,10 @@ def main(argv: list[str] | None = None) -> None:
     for i, (value, reached) in enumerate(zip(episode["returns"], at_target)):
         table.add_row(str(i), f"{value:.1f}", "yes" if reached else "no")
     console.print(table)
-    console.print(f"aggregated reward {episode['returns'].sum():.1f}, similarity {similarity(episode['returns']):.3f}, "
-                  f"collision: {'yes' if collided else 'no'}")
+    console.print(
+        f"aggregated reward {episode['returns'].sum():.1f}, similarity {similarity(episode['returns']):.3f}, "
+        f"collision: {'yes' if collided else 'no'}"
+    )
     written = [output / "model.zip", output / "replay.gif", output / "trajectories.png", *([curve] if curve else [])]
     console.print(f"wrote {', '.join(str(path) for path in written)}")
 
@@ -106,18 +124,32 @@ def _complete_model(output: Path, settings: dict, force: bool, error) -> MultiCr
         return None
     recorded = json.loads(record.read_text())
     if recorded != settings:
-        changed = ", ".join(f"{key} {recorded.get(key)!r} -> {value!r}" for key, value in settings.items() if recorded.get(key) != value)
-        error(f"{output} holds a model trained with other settings ({changed}): pass --force to retrain it there, "
-              "or another --output")
+        changed = ", ".join(
+            f"{key} {recorded.get(key)!r} -> {value!r}" for key, value in settings.items() if recorded.get(key) != value
+        )
+        error(
+            f"{output} holds a model trained with other settings ({changed}): pass --force to retrain it there, "
+            "or another --output"
+        )
     return MultiCriticPPO.load(output / "model.zip")
 
 
-def _train(output: Path, settings: dict, hyperparams: dict, callbacks: list, env_kwargs: dict, vectorization_mode: str,
-           console: Console, restart: bool) -> MultiCriticPPO:
+def _train(
+    output: Path,
+    settings: dict,
+    hyperparams: dict,
+    callbacks: list,
+    env_kwargs: dict,
+    vectorization_mode: str,
+    console: Console,
+    restart: bool,
+) -> MultiCriticPPO:
     """Train (or resume from the checkpoint) to ``settings["timesteps"]``; save ``model.zip``, then ``model.json``."""
     env = make_vec_env_from_id(ENV_ID, settings["n_envs"], settings["seed"], env_kwargs, vectorization_mode)
-    console.print(f"Training MultiCriticPPO(critic={settings['critic']!r}) on {ENV_ID} with {settings['n_drones']} drones, "
-                  f"{settings['timesteps']:,} steps, zoo_configs/mcppo.yml: {hyperparams}, env {env_kwargs}")
+    console.print(
+        f"Training MultiCriticPPO(critic={settings['critic']!r}) on {ENV_ID} with {settings['n_drones']} drones, "
+        f"{settings['timesteps']:,} steps, zoo_configs/mcppo.yml: {hyperparams}, env {env_kwargs}"
+    )
     output.mkdir(parents=True, exist_ok=True)
     (output / "model.json").unlink(missing_ok=True)  # the model there is no longer this command's complete one
     if restart:
@@ -128,10 +160,15 @@ def _train(output: Path, settings: dict, hyperparams: dict, callbacks: list, env
         shutil.rmtree(output / "logs", ignore_errors=True)  # the logs of an earlier, complete run
     try:
         model = train_with_checkpoints(
-            MultiCriticPPO, env, settings["timesteps"], output, save_freq=max(settings["timesteps"] // 5, 1),
-            callback=CallbackList(callbacks), model_kwargs=dict(policy="MlpPolicy", critic=settings["critic"],
-                                                                seed=settings["seed"], **hyperparams),
-            logger=attempt_logger(output), progress_bar=True,
+            MultiCriticPPO,
+            env,
+            settings["timesteps"],
+            output,
+            save_freq=max(settings["timesteps"] // 5, 1),
+            callback=CallbackList(callbacks),
+            model_kwargs=dict(policy="MlpPolicy", critic=settings["critic"], seed=settings["seed"], **hyperparams),
+            logger=attempt_logger(output),
+            progress_bar=True,
         )
     finally:
         env.close()

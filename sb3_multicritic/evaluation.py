@@ -97,8 +97,15 @@ def main(argv: list[str] | None = None) -> None:
     table = Table(title=f"{args.model} on {args.env}, {args.episodes} episodes, deterministic")
     table.add_column("metric")
     table.add_column("value", justify="right")
-    for key in ("aggregated_reward", "similarity", "at_target_rate", "collision_rate", "success_rate", "closest_approach",
-                "mean_length"):
+    for key in (
+        "aggregated_reward",
+        "similarity",
+        "at_target_rate",
+        "collision_rate",
+        "success_rate",
+        "closest_approach",
+        "mean_length",
+    ):
         table.add_row(key, f"{result[key]:.3f}")
     table.add_row("per_agent_return", " ".join(f"{value:.1f}" for value in result["per_agent_return"]))
     Console().print(table)

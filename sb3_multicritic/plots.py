@@ -1,7 +1,8 @@
 """Plots from SB3's ``progress.csv`` logs: learning curves over seeds, per-agent radar, similarity.
 
-    python -m sb3_multicritic.plots curves --run multi=logs/a,logs/b --run single=logs/c --key rollout/aggregated_reward --out curves.png
-    python -m sb3_multicritic.plots radar logs/a/progress.csv --out radar.png
+python -m sb3_multicritic.plots curves --run multi=logs/a,logs/b --run single=logs/c \\
+        --key rollout/aggregated_reward --out curves.png
+python -m sb3_multicritic.plots radar logs/a/progress.csv --out radar.png
 """
 
 import argparse
@@ -86,7 +87,9 @@ def plot_learning_curves_from_logs(
     Like :func:`plot_learning_curves`, from already loaded rows (label to runs to rows); None when no run logged ``key``.
     """
     logs = {
-        label: [{name: np.array([row.get(name, np.nan) for row in rows]) for name in (STEP_KEY, key)} for rows in runs_ if rows]
+        label: [
+            {name: np.array([row.get(name, np.nan) for row in rows]) for name in (STEP_KEY, key)} for rows in runs_ if rows
+        ]
         for label, runs_ in runs.items()
     }
     logs = {label: [log for log in label_logs if np.isfinite(log[key]).any()] for label, label_logs in logs.items()}

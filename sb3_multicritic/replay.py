@@ -1,6 +1,6 @@
 """Replay a saved model headless: frames to a GIF (or MP4), drone paths to a trajectory PNG.
 
-    python -m sb3_multicritic.replay runs/mcppo_nav4/model.zip --env quad_envs/MultiQuadNav-v0 --gif replay.gif --png paths.png
+python -m sb3_multicritic.replay runs/mcppo_nav4/model.zip --env quad_envs/MultiQuadNav-v0 --gif replay.gif --png paths.png
 """
 
 import argparse
@@ -72,8 +72,14 @@ def replay(
     elif gif is not None:  # .mp4 and other video formats, through imageio's ffmpeg plugin
         imageio.mimsave(gif, frames, fps=fps)
     if png is not None:
-        plot_trajectories(np.stack(positions), png, targets=getattr(unwrapped, "targets", None), collisions=collisions,
-                          control_hz=getattr(unwrapped, "control_hz", 30.0), title=f"{type(model).__name__}, {steps} steps")
+        plot_trajectories(
+            np.stack(positions),
+            png,
+            targets=getattr(unwrapped, "targets", None),
+            collisions=collisions,
+            control_hz=getattr(unwrapped, "control_hz", 30.0),
+            title=f"{type(model).__name__}, {steps} steps",
+        )
     return dict(returns=returns, steps=steps, frames=len(frames), info=info)
 
 
@@ -97,11 +103,15 @@ def main(argv: list[str] | None = None) -> None:
     env = gym.make(args.env, render_mode="rgb_array" if args.gif else None, **args.env_kwargs)
     require_matching_spaces(model, env, args.model, args.env, args.env_kwargs)
     result = replay(model, env, gif=args.gif, png=args.png, seed=args.seed, progress=True)
-    Console().print(f"{result['steps']} steps, returns {np.round(result['returns'], 2).tolist()}; wrote "
-                    + ", ".join(str(path) for path in (args.gif, args.png) if path))
+    Console().print(
+        f"{result['steps']} steps, returns {np.round(result['returns'], 2).tolist()}; wrote "
+        + ", ".join(str(path) for path in (args.gif, args.png) if path)
+    )
 
 
-def require_matching_spaces(model: BaseAlgorithm, env: gym.Env, model_path: Path, env_id: str, env_kwargs: dict[str, Any]) -> None:
+def require_matching_spaces(
+    model: BaseAlgorithm, env: gym.Env, model_path: Path, env_id: str, env_kwargs: dict[str, Any]
+) -> None:
     """
     Exit with a message naming both sides when the model was trained on other observation or action spaces
     (an env built with other arguments, e.g. another ``n_drones`` or ``observe_neighbors``).

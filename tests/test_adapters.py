@@ -97,7 +97,9 @@ def test_trains_on_an_mo_gymnasium_env():
 def test_trains_on_a_pettingzoo_parallel_env():
     make = lambda: make_pettingzoo_env("mpe2.simple_spread", continuous_actions=True, N=3, max_cycles=25)  # noqa: E731
     check_env(make(), skip_render_check=True)
-    model = MultiCriticPPO("MlpPolicy", make_vec_env(make, n_envs=2, seed=0), critic="multi", n_steps=64, batch_size=64, n_epochs=2)
+    model = MultiCriticPPO(
+        "MlpPolicy", make_vec_env(make, n_envs=2, seed=0), critic="multi", n_steps=64, batch_size=64, n_epochs=2
+    )
     assert model.n_critics == 3 and model.action_groups == [5, 5, 5]
     model.learn(256)
     assert model.ep_vector_buffer and model.ep_vector_buffer[0].shape == (3,)
@@ -106,7 +108,9 @@ def test_trains_on_a_pettingzoo_parallel_env():
 def test_trains_on_duplicated_classic_control():
     make = lambda: MultiTaskEnv("Pendulum-v1", n_copies=3)  # noqa: E731
     check_env(make(), skip_render_check=True)
-    model = MultiCriticPPO("MlpPolicy", make_vec_env(make, n_envs=2, seed=0), critic="hybrid", n_steps=128, batch_size=64, n_epochs=2)
+    model = MultiCriticPPO(
+        "MlpPolicy", make_vec_env(make, n_envs=2, seed=0), critic="hybrid", n_steps=128, batch_size=64, n_epochs=2
+    )
     model.learn(512)
     assert model.ep_vector_buffer and model.ep_vector_buffer[0].shape == (3,)
 

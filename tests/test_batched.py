@@ -105,16 +105,19 @@ def test_free_fall_and_hover():
 @pytest.mark.parametrize("action_model", ACTION_MODELS)
 @pytest.mark.parametrize("wind", WIND_MODES)
 def test_agrees_with_bullet(action_model, wind):
-    obs_error, reward_error = _compare(30, n_drones=3, action_model=action_model, wind=wind, wind_strength=1.0,
-                                             drag_coefficient=0.03)
+    obs_error, reward_error = _compare(
+        30, n_drones=3, action_model=action_model, wind=wind, wind_strength=1.0, drag_coefficient=0.03
+    )
     assert obs_error <= 1e-5 and reward_error <= 1e-4  # the issue's bar: 2e-3 and 1e-2
 
 
 @pytest.mark.parametrize(
     "kwargs",
-    [dict(collision_mode="remove", n_drones=4, observe_neighbors=2, proximity_horizon=0.5),
-     dict(join_steps=[0, 5, 12], n_drones=3, swap_probability=1.0),
-     dict(n_drones=14, observe_neighbors=3, wind="turbulence")],
+    [
+        dict(collision_mode="remove", n_drones=4, observe_neighbors=2, proximity_horizon=0.5),
+        dict(join_steps=[0, 5, 12], n_drones=3, swap_probability=1.0),
+        dict(n_drones=14, observe_neighbors=3, wind="turbulence"),
+    ],
     ids=["remove-neighbors", "join", "fourteen"],
 )
 def test_agrees_with_bullet_on_the_task_options(kwargs):
@@ -184,7 +187,9 @@ def test_bad_settings_name_the_argument():
     with pytest.raises(ValueError, match="n_drones must be a positive integer"):
         make_batched(n_drones=0)
     env = make_batched(num_envs=2, n_drones=2)
-    with pytest.raises(ValueError, match=r"options\['starts'\] must be 2 finite positions of shape \(2, 3\) or \(2, 2, 3\), got \(3, 3\)"):
+    with pytest.raises(
+        ValueError, match=r"options\['starts'\] must be 2 finite positions of shape \(2, 3\) or \(2, 2, 3\), got \(3, 3\)"
+    ):
         env.reset(options=dict(starts=np.zeros((3, 3))))
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"action has shape \(2, 5\), expected \(2, 6\)"):
@@ -196,7 +201,9 @@ def test_bad_settings_name_the_argument():
 
 def test_adapter_keeps_the_vec_env_contract():
     check_vec_env(GymnasiumVecEnv(make_batched(num_envs=3, n_drones=2, episode_seconds=1.0)), steps=70)
-    check_vec_env(make_vec_env(NAV, n_envs=2, env_kwargs=dict(n_drones=2, episode_seconds=1.0)), steps=40)  # the checker's reference
+    check_vec_env(
+        make_vec_env(NAV, n_envs=2, env_kwargs=dict(n_drones=2, episode_seconds=1.0)), steps=40
+    )  # the checker's reference
 
 
 def test_adapter_equals_dummy_vec_env_over_bullet():
@@ -230,7 +237,9 @@ def test_adapter_equals_dummy_vec_env_over_bullet():
 
 def test_adapter_step_arrays_equal_the_per_env_infos():
     """The arrays a trainer reads in one piece hold what the per-env dicts hold, the final rows at episode ends."""
-    adapter = GymnasiumVecEnv(make_batched(num_envs=4, n_drones=3, collision_mode="remove", action_model="motor", episode_seconds=1.0))
+    adapter = GymnasiumVecEnv(
+        make_batched(num_envs=4, n_drones=3, collision_mode="remove", action_model="motor", episode_seconds=1.0)
+    )
     adapter.seed(3)
     adapter.reset()
     rng, ended, removed = np.random.default_rng(0), 0, 0
@@ -239,7 +248,9 @@ def test_adapter_step_arrays_equal_the_per_env_infos():
         actions[:2, :4] = -1.0  # drone 0 of envs 0 and 1 falls: removed at the ground
         _, _, dones, infos = adapter.step(actions)
         assert adapter.step_infos is infos
-        np.testing.assert_array_equal(adapter.step_arrays["reward_vector"], np.stack([info["reward_vector"] for info in infos]))
+        np.testing.assert_array_equal(
+            adapter.step_arrays["reward_vector"], np.stack([info["reward_vector"] for info in infos])
+        )
         np.testing.assert_array_equal(adapter.step_arrays["alive"], np.stack([info["alive"] for info in infos]))
         for i in np.flatnonzero(dones):
             np.testing.assert_array_equal(adapter.reset_arrays["alive"][i], adapter.reset_infos[i]["alive"])
@@ -272,8 +283,12 @@ def test_training_on_the_step_arrays_equals_training_on_the_per_env_infos(critic
     monkeypatch.setattr(MultiCriticPPO, "_step_arrays", counted)
 
     def train(wrap):  # random rotor commands: drones fall and are removed, the alive masks matter
-        venv = GymnasiumVecEnv(make_batched(num_envs=4, n_drones=3, collision_mode="remove", action_model="motor", episode_seconds=1.0))
-        model = MultiCriticPPO("MlpPolicy", InfoCopies(venv) if wrap else venv, critic=critic, n_steps=40, batch_size=80, n_epochs=2, seed=0)
+        venv = GymnasiumVecEnv(
+            make_batched(num_envs=4, n_drones=3, collision_mode="remove", action_model="motor", episode_seconds=1.0)
+        )
+        model = MultiCriticPPO(
+            "MlpPolicy", InfoCopies(venv) if wrap else venv, critic=critic, n_steps=40, batch_size=80, n_epochs=2, seed=0
+        )
         model.learn(320)
         return model
 
@@ -301,7 +316,9 @@ def test_adapter_reaches_the_envs_state_and_the_expert():
 def test_adapter_refuses_next_step_autoreset():
     with pytest.raises(ValueError, match="same-step autoreset mode"):
         GymnasiumVecEnv(gym.make_vec("CartPole-v1", num_envs=2, vectorization_mode="sync"))
-    sync = gym.make_vec("CartPole-v1", num_envs=2, vectorization_mode="sync", vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP})
+    sync = gym.make_vec(
+        "CartPole-v1", num_envs=2, vectorization_mode="sync", vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP}
+    )
     check_vec_env(GymnasiumVecEnv(sync), steps=60)
 
 

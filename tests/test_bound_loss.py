@@ -61,7 +61,10 @@ def test_bound_coef_is_saved_and_loaded(tmp_path):
         (dict(bound_coef=-1.0), "bound_coef must be a finite number >= 0, got -1.0"),
         (dict(bound_coef=float("nan")), "bound_coef must be a finite number >= 0"),
         (dict(bound_coef=0.1, use_sde=True), "bound_coef=0.1 needs a diagonal Gaussian policy"),
-        (dict(bound_coef=0.1, env_kwargs=dict(action_type="multi_discrete")), "bound_coef=0.1 needs a diagonal Gaussian policy"),
+        (
+            dict(bound_coef=0.1, env_kwargs=dict(action_type="multi_discrete")),
+            "bound_coef=0.1 needs a diagonal Gaussian policy",
+        ),
     ],
 )
 def test_bound_coef_refuses_what_it_cannot_apply_to(kwargs, match):

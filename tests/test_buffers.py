@@ -13,7 +13,16 @@ GAMMA, LAM = 0.9, 0.8
 
 
 def _collect(critic: str, n_steps: int = 6):
-    model = MultiCriticPPO("MlpPolicy", DummyVecEnv([ScriptedEnv]), critic=critic, n_steps=n_steps, batch_size=n_steps, gamma=GAMMA, gae_lambda=LAM, seed=0)
+    model = MultiCriticPPO(
+        "MlpPolicy",
+        DummyVecEnv([ScriptedEnv]),
+        critic=critic,
+        n_steps=n_steps,
+        batch_size=n_steps,
+        gamma=GAMMA,
+        gae_lambda=LAM,
+        seed=0,
+    )
     _, callback = model._setup_learn(n_steps, None)
     callback.on_training_start(locals(), globals())
     model.collect_rollouts(model.env, callback, model.rollout_buffer, n_steps)
@@ -80,7 +89,9 @@ def test_single_critic_uses_summed_scalar_reward():
 def test_buffer_gae_with_lambda_one_is_discounted_return():
     """With gae_lambda=1 and V=0 the return is the plain discounted sum the paper writes."""
     space = ScriptedEnv().observation_space
-    buffer = MultiCriticRolloutBuffer(4, space, ScriptedEnv().action_space, device="cpu", gae_lambda=1.0, gamma=0.5, n_critics=2)
+    buffer = MultiCriticRolloutBuffer(
+        4, space, ScriptedEnv().action_space, device="cpu", gae_lambda=1.0, gamma=0.5, n_critics=2
+    )
     rewards = np.array([[1.0, 0.0], [2.0, 1.0], [4.0, 1.0], [8.0, 1.0]])
     for t in range(4):
         dones = np.array([[t == 3, t == 1]])

@@ -55,8 +55,15 @@ def test_logged_on_the_quadcopter_env(tmp_path):
 
 def _nav_model(n_envs: int = 2) -> MultiCriticPPO:
     env = make_vec_env(MultiQuadNavEnv, n_envs=n_envs, seed=0, env_kwargs=dict(n_drones=2, observe_neighbors=1))
-    return MultiCriticPPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=1, seed=0,
-                          policy_kwargs=dict(shared_actor=True, net_arch=dict(pi=[64, 64], vf=[32])))
+    return MultiCriticPPO(
+        "MlpPolicy",
+        env,
+        n_steps=64,
+        batch_size=64,
+        n_epochs=1,
+        seed=0,
+        policy_kwargs=dict(shared_actor=True, net_arch=dict(pi=[64, 64], vf=[32])),
+    )
 
 
 def _expert_gap(model: MultiCriticPPO, episodes: int = 3) -> float:
@@ -153,13 +160,17 @@ def test_a_model_resumed_inside_the_value_warmup_keeps_its_actor_frozen_to_the_s
 def test_behavior_cloning_through_subprocesses_and_vecnormalize():
     from stable_baselines3.common.vec_env import SubprocVecEnv, VecNormalize
 
-    env = VecNormalize(make_vec_env(MultiQuadNavEnv, n_envs=2, seed=0, env_kwargs=dict(n_drones=2), vec_env_cls=SubprocVecEnv),
-                      norm_reward=False)
+    env = VecNormalize(
+        make_vec_env(MultiQuadNavEnv, n_envs=2, seed=0, env_kwargs=dict(n_drones=2), vec_env_cls=SubprocVecEnv),
+        norm_reward=False,
+    )
     try:
         model = MultiCriticPPO("MlpPolicy", env, n_steps=64, batch_size=64, seed=0)
         callback = BehaviorCloningCallback(expert_steps=64, n_epochs=1)
         seen = env.obs_rms.count
         model.learn(0, callback=callback)
-        assert callback.cloned_steps == 64 and env.obs_rms.count == pytest.approx(seen + 2 + 64)  # the reset, then the expert's steps
+        assert callback.cloned_steps == 64 and env.obs_rms.count == pytest.approx(
+            seen + 2 + 64
+        )  # the reset, then the expert's steps
     finally:
         env.close()

@@ -36,11 +36,15 @@ def _env():
 
 def test_interrupted_training_resumes_to_the_same_step_count(tmp_path):
     total = 1024
-    uninterrupted = train_with_checkpoints(MultiCriticPPO, _env(), total, tmp_path / "a", save_freq=256, model_kwargs=MODEL_KWARGS)
+    uninterrupted = train_with_checkpoints(
+        MultiCriticPPO, _env(), total, tmp_path / "a", save_freq=256, model_kwargs=MODEL_KWARGS
+    )
 
     env = _env()
     with pytest.raises(KeyboardInterrupt):
-        train_with_checkpoints(MultiCriticPPO, env, total, tmp_path / "b", 256, model_kwargs=MODEL_KWARGS, callback=Interrupt(600))
+        train_with_checkpoints(
+            MultiCriticPPO, env, total, tmp_path / "b", 256, model_kwargs=MODEL_KWARGS, callback=Interrupt(600)
+        )
     checkpoint = MultiCriticPPO.load(tmp_path / "b" / "checkpoint.zip")
     assert 256 <= checkpoint.num_timesteps < 600 and checkpoint.num_timesteps % 128 == 0
     assert vecnormalize_path(tmp_path / "b" / "checkpoint.zip").exists()
@@ -73,7 +77,10 @@ def test_a_failed_save_leaves_the_previous_checkpoint_whole(tmp_path, monkeypatc
     monkeypatch.setattr(MultiCriticPPO, "save", broken_save)
     with pytest.raises(OSError, match="disk full"):
         save_atomically(model, path)
-    assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.zip", "checkpoint_vecnormalize.pkl"]
+    assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == [
+        "checkpoint.zip",
+        "checkpoint_vecnormalize.pkl",
+    ]
     assert MultiCriticPPO.load(path).num_timesteps == 128
 
 

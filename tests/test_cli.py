@@ -20,7 +20,11 @@ def cases(tmp_path):
         (evaluation_main, [str(tmp_path / "missing.zip"), "--env", NAV], "No model file at"),
         (evaluation_main, [str(garbled), "--env", NAV], "is not a model zip saved by Stable-Baselines3"),
         (replay_main, [str(tmp_path / "missing.zip"), "--env", NAV], "No model file at"),
-        (experiments_main, ["report", "--root", str(tmp_path / "empty"), "--out", str(tmp_path / "report")], "No complete run"),
+        (
+            experiments_main,
+            ["report", "--root", str(tmp_path / "empty"), "--out", str(tmp_path / "report")],
+            "No complete run",
+        ),
         (train_main, ["--timesteps", "64", "--output", str(a_file)], "File exists"),  # an output that is a file
     ]
 

@@ -37,12 +37,15 @@ def test_moving_towards_the_goal_reaches_it():
     assert terminated and not info["alive"].any() and np.all(obs == 0)
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    (dict(n_agents=0), "n_agents must be a positive integer"),
-    (dict(action_type="joystick"), "Unknown action_type 'joystick'"),
-    (dict(n_agents=2, action_type="discrete"), "moves one agent"),
-    (dict(n_agents=2, reward_scales=[1.0]), "reward_scales must be 2 positive numbers"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (dict(n_agents=0), "n_agents must be a positive integer"),
+        (dict(action_type="joystick"), "Unknown action_type 'joystick'"),
+        (dict(n_agents=2, action_type="discrete"), "moves one agent"),
+        (dict(n_agents=2, reward_scales=[1.0]), "reward_scales must be 2 positive numbers"),
+    ],
+)
 def test_bad_settings(kwargs, match):
     with pytest.raises(ValueError, match=match):
         MultiAgentGoalEnv(**kwargs)

@@ -32,7 +32,9 @@ def _train(algo_class, make_env, n_updates=4, **kwargs):
 
 
 @pytest.mark.parametrize("env_name", sorted(ENVS))
-@pytest.mark.parametrize("extra", [{}, dict(clip_range_vf=0.2, target_kl=0.02, ent_coef=0.01)], ids=["default", "vfclip-kl-ent"])
+@pytest.mark.parametrize(
+    "extra", [{}, dict(clip_range_vf=0.2, target_kl=0.02, ent_coef=0.01)], ids=["default", "vfclip-kl-ent"]
+)
 def test_single_critic_reproduces_sb3_ppo(env_name, extra):
     reference, reference_logs = _train(PPO, ENVS[env_name], **extra)
     model, logs = _train(MultiCriticPPO, ENVS[env_name], critic="single", **extra)
@@ -52,6 +54,7 @@ def test_single_critic_on_gsde_matches_sb3_ppo():
     reference, reference_logs = _train(PPO, make_env, n_updates=2, use_sde=True, sde_sample_freq=4)
     model, logs = _train(MultiCriticPPO, make_env, n_updates=2, critic="single", use_sde=True, sde_sample_freq=4)
     assert th.equal(
-        th.nn.utils.parameters_to_vector(reference.policy.parameters()), th.nn.utils.parameters_to_vector(model.policy.parameters())
+        th.nn.utils.parameters_to_vector(reference.policy.parameters()),
+        th.nn.utils.parameters_to_vector(model.policy.parameters()),
     )
     assert reference_logs[-1]["train/loss"] == logs[-1]["train/loss"]

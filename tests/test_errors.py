@@ -101,10 +101,13 @@ def test_action_that_cannot_be_split_equally_or_bad_n_critics():
         MultiCriticPPO("MlpPolicy", env, n_critics=0)
 
 
-@pytest.mark.parametrize(("kwargs", "match"), [
-    (dict(critic="dual"), r"Unknown critic 'dual': expected one of \('single', 'hybrid', 'multi'\)"),
-    (dict(ratio="per_step"), r"Unknown ratio 'per_step': expected one of \('joint', 'per_agent', 'per_dim'\)"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (dict(critic="dual"), r"Unknown critic 'dual': expected one of \('single', 'hybrid', 'multi'\)"),
+        (dict(ratio="per_step"), r"Unknown ratio 'per_step': expected one of \('joint', 'per_agent', 'per_dim'\)"),
+    ],
+)
 def test_unknown_critic_or_ratio(kwargs, match):
     with pytest.raises(ValueError, match=match):
         MultiCriticPPO("MlpPolicy", make_vec_env(MultiAgentGoalEnv, n_envs=1), **kwargs)

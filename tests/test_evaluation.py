@@ -26,12 +26,31 @@ def test_metrics_are_those_of_the_episodes():
 def test_command_on_a_fleet(tmp_path, capsys):
     env = make_vec_env(MultiQuadNavEnv, n_envs=1, env_kwargs=dict(n_drones=2, episode_seconds=1.0))
     MultiCriticPPO("MlpPolicy", env, n_steps=32, batch_size=32, n_epochs=1).learn(32).save(tmp_path / "m.zip")
-    main([str(tmp_path / "m.zip"), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones:2", "episode_seconds:1.0",
-          "--episodes", "2"])
+    main(
+        [
+            str(tmp_path / "m.zip"),
+            "--env",
+            "quad_envs/MultiQuadNav-v0",
+            "--env-kwargs",
+            "n_drones:2",
+            "episode_seconds:1.0",
+            "--episodes",
+            "2",
+        ]
+    )
     output = capsys.readouterr().out
     assert "at_target_rate" in output and "collision_rate" in output
     with pytest.raises(SystemExit, match=r"m.zip was trained for observations .*\(30,\).*\(42,\).*pass the env arguments"):
-        main([str(tmp_path / "m.zip"), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones:2", "observe_neighbors:1"])
+        main(
+            [
+                str(tmp_path / "m.zip"),
+                "--env",
+                "quad_envs/MultiQuadNav-v0",
+                "--env-kwargs",
+                "n_drones:2",
+                "observe_neighbors:1",
+            ]
+        )
 
 
 class _Still:

@@ -21,8 +21,15 @@ HYPERPARAMS = dict(n_envs=2, n_steps=64, batch_size=64, n_epochs=2)
 
 
 def tiny_grid(timesteps: int = 512) -> list[RunSpec]:
-    return grid("quad_envs/MultiQuadNav-v0", [2], ["single", "multi"], seeds=2, timesteps=timesteps, hyperparams=HYPERPARAMS,
-                eval_episodes=2)
+    return grid(
+        "quad_envs/MultiQuadNav-v0",
+        [2],
+        ["single", "multi"],
+        seeds=2,
+        timesteps=timesteps,
+        hyperparams=HYPERPARAMS,
+        eval_episodes=2,
+    )
 
 
 def by_hand_similarity(vector):
@@ -107,9 +114,19 @@ def test_a_failed_run_is_reported_and_the_others_go_on(tmp_path):
 def test_the_env_arguments_and_callbacks_of_a_grid_reach_its_runs_and_its_report(tmp_path):
     from sb3_multicritic import MultiCriticPPO
 
-    warm_start = [{"sb3_multicritic.common.callbacks.BehaviorCloningCallback": dict(expert_steps=64, n_epochs=2, log_std=-2.0)}]
-    specs = grid("quad_envs/MultiQuadNav-v0", [2], ["multi"], seeds=1, timesteps=128, hyperparams={**HYPERPARAMS, "callback": warm_start},
-                 eval_episodes=1, env_kwargs=dict(observe_neighbors=1))
+    warm_start = [
+        {"sb3_multicritic.common.callbacks.BehaviorCloningCallback": dict(expert_steps=64, n_epochs=2, log_std=-2.0)}
+    ]
+    specs = grid(
+        "quad_envs/MultiQuadNav-v0",
+        [2],
+        ["multi"],
+        seeds=1,
+        timesteps=128,
+        hyperparams={**HYPERPARAMS, "callback": warm_start},
+        eval_episodes=1,
+        env_kwargs=dict(observe_neighbors=1),
+    )
     assert run_grid(specs, tmp_path, workers=1)[0]["status"] == "done"
     model = MultiCriticPPO.load(tmp_path / specs[0].name / "model.zip")
     assert model.observation_space.shape == ((15 + 6) * 2,)  # trained on the env with one observed neighbour
@@ -125,12 +142,14 @@ def test_zoo_entry_env_kwargs_and_policy_kwargs_expression(tmp_path, monkeypatch
     from sb3_multicritic.experiments.grid import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
 
     config = tmp_path / "mcppo.yml"
-    config.write_text("quad_envs/MultiQuadNav-v0:\n  n_envs: 2\n  n_timesteps: 1000\n  gamma: 0.99\n  critic: multi\n"
-                      "  env_kwargs:\n    collision_penalty: 30.0\n"
-                      "  policy_kwargs: \"dict(net_arch=dict(pi=[32, 32], vf=[16]), activation_fn=nn.ReLU)\"\n"
-                      "  learning_rate: lin_0.001\n"
-                      "  callback:\n    - sb3_multicritic.common.callbacks.BehaviorCloningCallback:\n        expert_steps: 64\n"
-                      "quad_envs/Arm-v0:\n  clip_range: exp_0.2\n")
+    config.write_text(
+        "quad_envs/MultiQuadNav-v0:\n  n_envs: 2\n  n_timesteps: 1000\n  gamma: 0.99\n  critic: multi\n"
+        "  env_kwargs:\n    collision_penalty: 30.0\n"
+        '  policy_kwargs: "dict(net_arch=dict(pi=[32, 32], vf=[16]), activation_fn=nn.ReLU)"\n'
+        "  learning_rate: lin_0.001\n"
+        "  callback:\n    - sb3_multicritic.common.callbacks.BehaviorCloningCallback:\n        expert_steps: 64\n"
+        "quad_envs/Arm-v0:\n  clip_range: exp_0.2\n"
+    )
     monkeypatch.setattr(sb3_multicritic.zoo, "default_config", lambda algo: config)
     hyperparams = zoo_hyperparams("quad_envs/MultiQuadNav-v0")
     schedule = hyperparams.pop("learning_rate")
@@ -143,7 +162,9 @@ def test_zoo_entry_env_kwargs_and_policy_kwargs_expression(tmp_path, monkeypatch
 
     (callback,) = pop_callbacks(hyperparams)
     assert isinstance(callback, BehaviorCloningCallback) and callback.expert_steps == 64
-    assert hyperparams == dict(n_envs=2, gamma=0.99, policy_kwargs=dict(net_arch=dict(pi=[32, 32], vf=[16]), activation_fn=th.nn.ReLU))
+    assert hyperparams == dict(
+        n_envs=2, gamma=0.99, policy_kwargs=dict(net_arch=dict(pi=[32, 32], vf=[16]), activation_fn=th.nn.ReLU)
+    )
     assert "callback" not in grid("quad_envs/MultiQuadNav-v0", [2], ["multi"], 1, 100, from_scratch=True)[0].hyperparams
     assert "callback" in grid("quad_envs/MultiQuadNav-v0", [2], ["multi"], 1, 100)[0].hyperparams
 
@@ -156,27 +177,41 @@ def test_bad_backend(tmp_path):
 def _cell(values):
     values = np.asarray(values, dtype=float)
     stats = dict(mean=values.mean(), std=values.std(), min=values.min(), max=values.max(), values=values.tolist())
-    return dict(aggregated_reward=stats, similarity=stats, seeds=len(values), iterations=5, success_rate=0.5, collision_rate=0.1,
-                at_target_rate=0.6)
+    return dict(
+        aggregated_reward=stats,
+        similarity=stats,
+        seeds=len(values),
+        iterations=5,
+        success_rate=0.5,
+        collision_rate=0.1,
+        at_target_rate=0.6,
+    )
 
 
 def test_multi_vs_single_row_difference_ratio_and_welch_test():
     from scipy import stats
 
-    summary = {("E", 2, "multi"): _cell([12.0, 14.0, 16.0]), ("E", 2, "single"): _cell([9.0, 10.0, 11.0]),
-               ("E", 4, "multi"): _cell([3.0, 5.0]), ("E", 4, "single"): _cell([-2.0, -4.0])}
+    summary = {
+        ("E", 2, "multi"): _cell([12.0, 14.0, 16.0]),
+        ("E", 2, "single"): _cell([9.0, 10.0, 11.0]),
+        ("E", 4, "multi"): _cell([3.0, 5.0]),
+        ("E", 4, "single"): _cell([-2.0, -4.0]),
+    }
     table = markdown_tables(summary).split("Welch")[1]
     p_value = stats.ttest_ind([12.0, 14.0, 16.0], [9.0, 10.0, 11.0], equal_var=False).pvalue
     assert f"| E | 2 | 14 | 10 | 4 | 1.40 | {p_value:.3g} |" in table
     assert "| E | 4 | 4 | -3 | 7 | n/a |" in table  # no ratio of a negative mean
 
 
-@pytest.mark.parametrize("arguments, message", [
-    (["--seeds", "0"], "--seeds must be positive integers, got 0"),
-    (["--timesteps", "-5"], "--timesteps must be positive integers, got -5"),
-    (["--workers", "0"], "--workers must be positive integers, got 0"),
-    (["--n-drones", "2", "0"], "--n-drones must be positive integers, got 0"),
-])
+@pytest.mark.parametrize(
+    "arguments, message",
+    [
+        (["--seeds", "0"], "--seeds must be positive integers, got 0"),
+        (["--timesteps", "-5"], "--timesteps must be positive integers, got -5"),
+        (["--workers", "0"], "--workers must be positive integers, got 0"),
+        (["--n-drones", "2", "0"], "--n-drones must be positive integers, got 0"),
+    ],
+)
 def test_grid_command_refuses_counts_below_one_before_any_work(tmp_path, capsys, arguments, message):
     from sb3_multicritic.experiments.__main__ import main
 

@@ -26,8 +26,15 @@ print(" ".join(r["status"] for r in run_grid(specs, sys.argv[1], workers=2)), fl
 
 
 def specs(timesteps: int):
-    return grid("quad_envs/MultiQuadNav-v0", [2], ["single", "multi"], seeds=2, timesteps=timesteps,
-                hyperparams=dict(n_envs=2, n_steps=64, batch_size=64, n_epochs=2), eval_episodes=1)
+    return grid(
+        "quad_envs/MultiQuadNav-v0",
+        [2],
+        ["single", "multi"],
+        seeds=2,
+        timesteps=timesteps,
+        hyperparams=dict(n_envs=2, n_steps=64, batch_size=64, n_epochs=2),
+        eval_episodes=1,
+    )
 
 
 def start_runner(root: Path, timesteps: int) -> subprocess.Popen:
@@ -101,14 +108,23 @@ def test_a_run_locked_by_a_live_process_is_left_to_it(tmp_path):
     spec = specs(256)[0]
     folder = tmp_path / spec.name
     folder.mkdir(parents=True)
-    holder = subprocess.Popen([sys.executable, "-c", """
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            """
 import sys, time
 from sb3_multicritic.experiments.grid import RunLock
 lock = RunLock(sys.argv[1])
 assert lock.acquire(timeout=0)
 print("locked", flush=True)
 time.sleep(60)
-""", str(folder)], stdout=subprocess.PIPE, text=True)
+""",
+            str(folder),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "locked"
         lock = RunLock(folder)
@@ -126,8 +142,15 @@ def rss_mb() -> float:
 
 
 def test_memory_and_bullet_clients_stay_flat_over_runs(tmp_path):
-    runs = grid("quad_envs/MultiQuadNav-v0", [2], ["single", "hybrid", "multi"], seeds=2, timesteps=512,
-                hyperparams=dict(n_envs=4, n_steps=64, batch_size=64, n_epochs=2), eval_episodes=1)[:5]
+    runs = grid(
+        "quad_envs/MultiQuadNav-v0",
+        [2],
+        ["single", "hybrid", "multi"],
+        seeds=2,
+        timesteps=512,
+        hyperparams=dict(n_envs=4, n_steps=64, batch_size=64, n_epochs=2),
+        eval_episodes=1,
+    )[:5]
     clients_before = sum(p.isConnected(i) for i in range(256))
     memory, clients = [], []
     for spec in runs:

@@ -21,14 +21,46 @@ def test_a_regular_install_finds_the_shipped_configs(tmp_path):
     # environment's own install of the project.
     source = tmp_path / "source"
     shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(".*", "build", "*.egg-info", "__pycache__", "logs", "runs"))
-    install = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation", "--ignore-installed",
-               "--prefix", str(venv)]
+    install = [
+        sys.executable,
+        "-m",
+        "pip",
+        "install",
+        "--quiet",
+        "--no-deps",
+        "--no-build-isolation",
+        "--ignore-installed",
+        "--prefix",
+        str(venv),
+    ]
     subprocess.run([*install, str(source)], check=True, capture_output=True, timeout=600)
     python = venv / "bin" / "python"
-    script = "import sb3_multicritic, sb3_multicritic.zoo as z; print(sb3_multicritic.__file__); print(z.default_config('mcppo'))"
-    where = subprocess.run([str(python), "-c", script], cwd=tmp_path, check=True, capture_output=True, text=True).stdout.split()
+    script = (
+        "import sb3_multicritic, sb3_multicritic.zoo as z; print(sb3_multicritic.__file__); print(z.default_config('mcppo'))"
+    )
+    where = subprocess.run(
+        [str(python), "-c", script], cwd=tmp_path, check=True, capture_output=True, text=True
+    ).stdout.split()
     assert where[0].startswith(str(venv)) and where[1] == str(venv / "zoo_configs" / "mcppo.yml")
-    train = ["train", "--algo", "mcppo", "--env", "sb3_multicritic/MultiAgentGoal-v0", "-n", "256", "-f", "logs", "--eval-freq", "-1",
-             "-params", "n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"]
-    subprocess.run([str(python), "-m", "sb3_multicritic.zoo", *train], cwd=tmp_path, check=True, capture_output=True, timeout=600)
+    train = [
+        "train",
+        "--algo",
+        "mcppo",
+        "--env",
+        "sb3_multicritic/MultiAgentGoal-v0",
+        "-n",
+        "256",
+        "-f",
+        "logs",
+        "--eval-freq",
+        "-1",
+        "-params",
+        "n_envs:2",
+        "n_steps:64",
+        "batch_size:64",
+        "n_epochs:1",
+    ]
+    subprocess.run(
+        [str(python), "-m", "sb3_multicritic.zoo", *train], cwd=tmp_path, check=True, capture_output=True, timeout=600
+    )
     assert len(list((tmp_path / "logs" / "mcppo").glob("*/*.zip"))) == 1

@@ -19,7 +19,9 @@ def test_main_trains_saves_and_replays(tmp_path):
     for name in ("trajectories.png", "learning_curve.png"):
         plot = matplotlib.image.imread(tmp_path / name)
         assert plot.shape[0] > 100 and plot[..., :3].std() > 0.01
-    assert model.n_steps == 512 and model.gamma == 0.99 and model.policy.shared_actor  # the shipped zoo_configs/mcppo.yml entry
+    assert (
+        model.n_steps == 512 and model.gamma == 0.99 and model.policy.shared_actor
+    )  # the shipped zoo_configs/mcppo.yml entry
     assert model.policy.log_std.detach().numpy() == pytest.approx(-1.0, abs=0.05)  # the entry's warm start, then 512 PPO steps
     assert not (tmp_path / "checkpoint.zip").exists()
 

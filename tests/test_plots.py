@@ -13,7 +13,9 @@ def _write(path, steps, rewards, per_agent):
     path.mkdir(parents=True, exist_ok=True)
     with (path / "progress.csv").open("w", newline="") as file:
         writer = csv.writer(file)
-        writer.writerow(["time/total_timesteps", "rollout/aggregated_reward", "rollout/ep_rew_0_mean", "rollout/ep_rew_1_mean"])
+        writer.writerow(
+            ["time/total_timesteps", "rollout/aggregated_reward", "rollout/ep_rew_0_mean", "rollout/ep_rew_1_mean"]
+        )
         for step, reward, (a, b) in zip(steps, rewards, per_agent):
             writer.writerow([step, reward, a, b])
 
@@ -21,7 +23,9 @@ def _write(path, steps, rewards, per_agent):
 def test_mean_curve_is_the_mean_over_seeds(tmp_path):
     _write(tmp_path / "a", [0, 100, 200], [0.0, 1.0, 2.0], [(0, 0)] * 3)
     _write(tmp_path / "b", [0, 100, 200], [2.0, 3.0, 6.0], [(0, 0)] * 3)
-    steps, mean, std = mean_curve([load_progress(tmp_path / "a"), load_progress(tmp_path / "b")], "rollout/aggregated_reward", 3)
+    steps, mean, std = mean_curve(
+        [load_progress(tmp_path / "a"), load_progress(tmp_path / "b")], "rollout/aggregated_reward", 3
+    )
     np.testing.assert_allclose(steps, [0, 100, 200])
     np.testing.assert_allclose(mean, [1.0, 2.0, 4.0])
     np.testing.assert_allclose(std, [1.0, 1.0, 2.0])

@@ -92,7 +92,12 @@ def test_critic_list_has_one_network_per_architecture():
 
 @pytest.mark.parametrize(
     ("critic", "critic_net_arch", "value_net_type"),
-    [("single", None, nn.Linear), ("hybrid", None, nn.Linear), ("multi", None, EnsembleCritic), ("multi", [[8], [16], [4, 4]], CriticList)],
+    [
+        ("single", None, nn.Linear),
+        ("hybrid", None, nn.Linear),
+        ("multi", None, EnsembleCritic),
+        ("multi", [[8], [16], [4, 4]], CriticList),
+    ],
 )
 def test_policy_critic_modes(critic, critic_net_arch, value_net_type):
     env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=3))
@@ -116,8 +121,16 @@ def test_multi_critic_mode_trains_each_critic_on_its_own_reward_only():
 
 def shared_actor_model(n_agents: int, critic: str = "multi") -> MultiCriticPPO:
     env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=n_agents))
-    return MultiCriticPPO("MlpPolicy", env, critic=critic, n_steps=32, batch_size=32, n_epochs=1, seed=0,
-                          policy_kwargs=dict(shared_actor=True, net_arch=dict(pi=[16, 16], vf=[8])))
+    return MultiCriticPPO(
+        "MlpPolicy",
+        env,
+        critic=critic,
+        n_steps=32,
+        batch_size=32,
+        n_epochs=1,
+        seed=0,
+        policy_kwargs=dict(shared_actor=True, net_arch=dict(pi=[16, 16], vf=[8])),
+    )
 
 
 def actor_parameter_count(policy) -> int:
@@ -155,8 +168,17 @@ def test_shared_actor_trains_saves_and_loads(tmp_path):
 def test_shared_actor_gsde_perturbs_the_shared_action_head(full_std):
     """Agent i's noise is its own latent times one exploration matrix: permuting the agents permutes the actions."""
     env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=3))
-    model = MultiCriticPPO("MlpPolicy", env, critic="multi", use_sde=True, n_steps=32, batch_size=32, n_epochs=1, seed=0,
-                           policy_kwargs=dict(shared_actor=True, full_std=full_std, net_arch=dict(pi=[16, 16], vf=[8])))
+    model = MultiCriticPPO(
+        "MlpPolicy",
+        env,
+        critic="multi",
+        use_sde=True,
+        n_steps=32,
+        batch_size=32,
+        n_epochs=1,
+        seed=0,
+        policy_kwargs=dict(shared_actor=True, full_std=full_std, net_arch=dict(pi=[16, 16], vf=[8])),
+    )
     policy = model.policy
     assert isinstance(policy.action_dist, AgentwiseStateDependentNoiseDistribution)
     assert tuple(policy.log_std.shape) == (16, 2 if full_std else 1)
@@ -179,8 +201,18 @@ def test_shared_actor_gsde_perturbs_the_shared_action_head(full_std):
 
 def test_shared_actor_gsde_trains_saves_and_loads(tmp_path):
     env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=2))
-    model = MultiCriticPPO("MlpPolicy", env, critic="multi", use_sde=True, sde_sample_freq=4, n_steps=32, batch_size=32,
-                           n_epochs=2, seed=0, policy_kwargs=dict(shared_actor=True, net_arch=dict(pi=[16], vf=[8])))
+    model = MultiCriticPPO(
+        "MlpPolicy",
+        env,
+        critic="multi",
+        use_sde=True,
+        sde_sample_freq=4,
+        n_steps=32,
+        batch_size=32,
+        n_epochs=2,
+        seed=0,
+        policy_kwargs=dict(shared_actor=True, net_arch=dict(pi=[16], vf=[8])),
+    )
     log_std = model.policy.log_std.detach().clone()
     model.learn(64)
     assert np.isfinite(model.logger.name_to_value["train/loss"]) and not th.equal(model.policy.log_std, log_std)
@@ -202,7 +234,9 @@ def test_shared_actor_gsde_trains_saves_and_loads(tmp_path):
 )
 def test_shared_actor_refuses_spaces_without_equal_agent_slots(observation_space, action_space, n_critics, message):
     with pytest.raises(ValueError, match=message):
-        MultiCriticPolicy(observation_space, action_space, lambda _: 3e-4, critic="multi", n_critics=n_critics, shared_actor=True)
+        MultiCriticPolicy(
+            observation_space, action_space, lambda _: 3e-4, critic="multi", n_critics=n_critics, shared_actor=True
+        )
 
 
 SPACES = {
@@ -234,7 +268,9 @@ def test_per_dim_log_prob_sums_to_the_joint_one(name):
 
 @pytest.mark.parametrize("squash_output", [False, True])
 def test_per_dim_log_prob_with_gsde(squash_output):
-    distribution = make_proba_distribution(spaces.Box(-1, 1, (4,)), use_sde=True, dist_kwargs=dict(squash_output=squash_output))
+    distribution = make_proba_distribution(
+        spaces.Box(-1, 1, (4,)), use_sde=True, dist_kwargs=dict(squash_output=squash_output)
+    )
     action_net, log_std = distribution.proba_distribution_net(latent_dim=6)
     distribution.sample_weights(log_std, batch_size=3)
     latent = th.randn(3, 6)
@@ -249,7 +285,10 @@ def test_trains_on_every_action_space_and_ratio(action_type, ratio):
     env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=2, action_type=action_type))
     model = MultiCriticPPO("MlpPolicy", env, critic="multi", ratio=ratio, n_steps=32, batch_size=32, n_epochs=2)
     model.learn(64)
-    assert model.rollout_buffer.log_probs.shape[-1] == {"joint": 1, "per_agent": 2, "per_dim": n_action_dims(env.action_space)}[ratio]
+    assert (
+        model.rollout_buffer.log_probs.shape[-1]
+        == {"joint": 1, "per_agent": 2, "per_dim": n_action_dims(env.action_space)}[ratio]
+    )
 
 
 def test_use_sde_trains_with_per_dim_ratio():

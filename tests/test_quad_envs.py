@@ -91,7 +91,9 @@ def test_every_env_pickles_with_its_arguments(make, attribute, value):
 
 def test_runs_in_subproc_vec_env():
     # "module:id" imports quad_envs in the worker processes too (they do not inherit the registry).
-    venv = make_vec_env("quad_envs:quad_envs/MultiQuadNav-v0", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv, env_kwargs=dict(n_drones=2))
+    venv = make_vec_env(
+        "quad_envs:quad_envs/MultiQuadNav-v0", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv, env_kwargs=dict(n_drones=2)
+    )
     try:
         venv.reset()
         for _ in range(5):
@@ -323,8 +325,10 @@ def test_neighbor_observations_are_the_nearest_drones_relative_state():
     np.testing.assert_allclose(neighbors[0, :, :3], [[0.6, 0.0, 0.0], [0.0, -1.0, 0.0]], atol=1e-6)  # 1.2 m clips to 1
     np.testing.assert_allclose(neighbors[1, :, :3], [[-0.6, 0.0, 0.0], [-0.6, -1.0, 0.0]], atol=1e-6)
     np.testing.assert_allclose(neighbors[..., 3:], 0.0, atol=1e-6)  # all at rest
-    np.testing.assert_array_equal(obs.reshape(3, 27)[:, :15], MultiQuadNavEnv(n_drones=3, arena_half_width=3.0).reset(
-        seed=0, options=dict(starts=starts))[0].reshape(3, 15))
+    np.testing.assert_array_equal(
+        obs.reshape(3, 27)[:, :15],
+        MultiQuadNavEnv(n_drones=3, arena_half_width=3.0).reset(seed=0, options=dict(starts=starts))[0].reshape(3, 15),
+    )
 
 
 def test_a_removed_neighbor_reads_as_far_away():

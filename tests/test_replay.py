@@ -21,8 +21,20 @@ def model_zip(tmp_path_factory):
 
 def test_replay_writes_a_gif_and_a_png(model_zip, tmp_path):
     gif, png = tmp_path / "replay.gif", tmp_path / "paths.png"
-    main([str(model_zip), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones:2", "episode_seconds:2.0",
-          "--gif", str(gif), "--png", str(png)])
+    main(
+        [
+            str(model_zip),
+            "--env",
+            "quad_envs/MultiQuadNav-v0",
+            "--env-kwargs",
+            "n_drones:2",
+            "episode_seconds:2.0",
+            "--gif",
+            str(gif),
+            "--png",
+            str(png),
+        ]
+    )
     frames = imageio.mimread(gif)
     assert 2 <= len(frames) <= 31  # one frame in two of at most 60 steps, plus the first
     assert frames[0].shape[:2] == (240, 320) and np.asarray(frames[-1])[..., :3].std() > 5
@@ -45,7 +57,17 @@ def test_replay_errors_name_the_file_and_what_is_expected(model_zip, tmp_path):
 def test_replay_writes_an_mp4(model_zip, tmp_path):
     pytest.importorskip("imageio_ffmpeg")
     video = tmp_path / "replay.mp4"
-    main([str(model_zip), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones:2", "episode_seconds:1.0",
-          "--video", str(video)])
+    main(
+        [
+            str(model_zip),
+            "--env",
+            "quad_envs/MultiQuadNav-v0",
+            "--env-kwargs",
+            "n_drones:2",
+            "episode_seconds:1.0",
+            "--video",
+            str(video),
+        ]
+    )
     frames = imageio.mimread(video)
     assert len(frames) >= 2 and np.asarray(frames[0]).shape[:2] == (240, 320)

@@ -9,8 +9,8 @@ PROGRAM = """
 import resource, sys, torch as th
 from sb3_multicritic.common.runtime import keep_freed_memory
 applied = keep_freed_memory() if sys.argv[1] == "keep" else None
-def minibatch():  # as an update's activations: twenty 4 MB blocks allocated, first touched, then all freed
-    blocks = [th.ones(1 << 20) for _ in range(20)]
+def minibatch():  # activations allocated, first touched, then freed: blocks of 64 MB, above glibc's dynamic
+    blocks = [th.ones(1 << 24) for _ in range(3)]  # mmap threshold (at most 32 MB), so each is mapped anew by default
 minibatch()  # the heap grows once
 before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 for _ in range(10):
@@ -29,5 +29,5 @@ def test_keep_freed_memory_stops_refaulting_freed_blocks():
     applied, kept = page_faults("keep")
     _, default = page_faults("default")
     assert applied == "True"
-    assert default > 10 * 10_000  # glibc gives the freed blocks back: their 20,000 pages are faulted in again each time
-    assert kept < default / 100
+    assert default > 10 * 3 * 16_000  # unmapped on free: each block's 16,384 pages are faulted in again
+    assert kept < default / 10  # at most a block more as the heap settles

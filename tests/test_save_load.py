@@ -18,7 +18,14 @@ def _env(n_envs=2, **kwargs):
 @pytest.mark.parametrize(("critic", "ratio"), [("single", None), ("hybrid", "per_agent"), ("multi", None)])
 def test_save_load_predicts_the_same_and_restores_arguments(tmp_path, critic, ratio):
     model = MultiCriticPPO(
-        "MlpPolicy", _env(), critic=critic, ratio=ratio, n_steps=32, batch_size=32, n_epochs=2, seed=0,
+        "MlpPolicy",
+        _env(),
+        critic=critic,
+        ratio=ratio,
+        n_steps=32,
+        batch_size=32,
+        n_epochs=2,
+        seed=0,
         policy_kwargs=dict(critic_net_arch=[32, 16] if critic != "hybrid" else [24]),
     )
     model.learn(128)
@@ -52,20 +59,32 @@ def test_learn_continues_without_reset():
 
 @pytest.mark.parametrize("critic_net_arch", [[32, 32], [[16], [32, 8], [8, 8, 8]]], ids=["ensemble", "list"])
 def test_standalone_policy_save_load(tmp_path, critic_net_arch):
-    model = MultiCriticPPO("MlpPolicy", _env(), critic="multi", n_steps=16, batch_size=32, seed=0,
-                           policy_kwargs=dict(critic_net_arch=critic_net_arch))
+    model = MultiCriticPPO(
+        "MlpPolicy",
+        _env(),
+        critic="multi",
+        n_steps=16,
+        batch_size=32,
+        seed=0,
+        policy_kwargs=dict(critic_net_arch=critic_net_arch),
+    )
     model.policy.save(tmp_path / "policy.pth")
     policy = MultiCriticPolicy.load(tmp_path / "policy.pth")
     assert policy.critic == "multi" and policy.n_critics == 3 and policy.critic_net_arch == critic_net_arch
     obs = th.as_tensor(_env().reset())
     with th.no_grad():
         np.testing.assert_array_equal(policy.predict_values(obs).numpy(), model.policy.predict_values(obs).numpy())
-    np.testing.assert_array_equal(policy.predict(obs.numpy(), deterministic=True)[0], model.predict(obs.numpy(), deterministic=True)[0])
+    np.testing.assert_array_equal(
+        policy.predict(obs.numpy(), deterministic=True)[0], model.predict(obs.numpy(), deterministic=True)[0]
+    )
 
 
 def test_trains_with_subproc_vec_env_and_vec_normalize_obs():
-    env = VecNormalize(make_vec_env(MultiAgentGoalEnv, n_envs=3, seed=0, env_kwargs=ENV_KWARGS, vec_env_cls=SubprocVecEnv),
-                       norm_obs=True, norm_reward=False)
+    env = VecNormalize(
+        make_vec_env(MultiAgentGoalEnv, n_envs=3, seed=0, env_kwargs=ENV_KWARGS, vec_env_cls=SubprocVecEnv),
+        norm_obs=True,
+        norm_reward=False,
+    )
     try:
         model = MultiCriticPPO("MlpPolicy", env, critic="multi", n_steps=32, batch_size=48, n_epochs=1, seed=0)
         model.learn(192)
@@ -93,9 +112,19 @@ def test_logs_per_component_keys(tmp_path):
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(256)
     header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
-    for key in ["rollout/ep_rew_mean", "rollout/aggregated_reward", "rollout/similarity", "train/value_loss",
-                "train/policy_gradient_loss", "train/approx_kl"] + [f"rollout/ep_rew_{i}_mean" for i in range(3)] + \
-               [f"train/value_loss_{i}" for i in range(3)] + [f"train/explained_variance_{i}" for i in range(3)]:
+    for key in (
+        [
+            "rollout/ep_rew_mean",
+            "rollout/aggregated_reward",
+            "rollout/similarity",
+            "train/value_loss",
+            "train/policy_gradient_loss",
+            "train/approx_kl",
+        ]
+        + [f"rollout/ep_rew_{i}_mean" for i in range(3)]
+        + [f"train/value_loss_{i}" for i in range(3)]
+        + [f"train/explained_variance_{i}" for i in range(3)]
+    ):
         assert key in header, key
     # The aggregated reward is the scalar episode return of SB3's Monitor.
     monitor_mean = np.mean([info["r"] for info in model.ep_info_buffer])

@@ -19,11 +19,31 @@ SMALL = ["-params", "n_envs:2", "n_steps:128", "batch_size:64", "n_epochs:2"]
 def test_every_config_entry_builds_and_trains(tmp_path, algo, env_id):
     callbacks = yaml.safe_load((CONFIGS / f"{algo}.yml").read_text())[env_id].get("callback")
     if callbacks:  # the entry's own callbacks, a warm start cut to a few steps
-        small = [{name: {**kwargs, "expert_steps": 64, "n_epochs": 2}} if "BehaviorCloning" in name else {name: kwargs}
-                 for callback in callbacks for name, kwargs in (callback.items() if isinstance(callback, dict) else [(callback, {})])]
+        small = [
+            {name: {**kwargs, "expert_steps": 64, "n_epochs": 2}} if "BehaviorCloning" in name else {name: kwargs}
+            for callback in callbacks
+            for name, kwargs in (callback.items() if isinstance(callback, dict) else [(callback, {})])
+        ]
         callbacks = [f"callback:{small!r}"]
-    main(["train", "--algo", algo, "--env", env_id, "-n", "256", "-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0",
-          *SMALL, *(callbacks or [])])
+    main(
+        [
+            "train",
+            "--algo",
+            algo,
+            "--env",
+            env_id,
+            "-n",
+            "256",
+            "-f",
+            str(tmp_path),
+            "--eval-freq",
+            "-1",
+            "--seed",
+            "0",
+            *SMALL,
+            *(callbacks or []),
+        ]
+    )
     zips = list(tmp_path.glob(f"{algo}/*/*.zip"))
     assert len(zips) == 1
 
@@ -44,8 +64,31 @@ def test_train_then_enjoy_then_optimize(tmp_path):
     model = MultiCriticPPO.load(model_zip)
     assert model.critic == "multi" and model.n_critics == 2
     main(["enjoy", "--algo", "mcppo", "--env", env_id, "-f", str(tmp_path), "-n", "64", "--no-render"])
-    main(["optimize", "--algo", "mcppo", "--env", env_id, "-n", "512", "--n-trials", "2", "--n-jobs", "1", "--sampler", "random",
-          "--pruner", "none", "--eval-episodes", "2", "--n-evaluations", "1", "-f", str(tmp_path / "opt")])
+    main(
+        [
+            "optimize",
+            "--algo",
+            "mcppo",
+            "--env",
+            env_id,
+            "-n",
+            "512",
+            "--n-trials",
+            "2",
+            "--n-jobs",
+            "1",
+            "--sampler",
+            "random",
+            "--pruner",
+            "none",
+            "--eval-episodes",
+            "2",
+            "--n-evaluations",
+            "1",
+            "-f",
+            str(tmp_path / "opt"),
+        ]
+    )
     reports = list((tmp_path / "opt" / "mcppo").glob("report_*.csv"))
     assert len(reports) == 1 and len(reports[0].read_text().splitlines()) == 3  # header + 2 trials
 
@@ -62,17 +105,35 @@ def test_unknown_command():
         ({"n_timesteps": 100, "n_steps": "many"}, r"n_steps='many' has type str, expected int"),
         ({"n_timesteps": 100, "gamma": True}, r"gamma=True has type bool, expected float"),
         ({"n_timesteps": 100, "critic": "dual"}, r"critic='dual', expected one of \('single', 'hybrid', 'multi'\)"),
-        ({"callback": [{"sb3_multicritic.common.callbacks.BehaviorCloningCallback": {"expert_step": 10}}]},
-         r"callback sb3_multicritic.common.callbacks.BehaviorCloningCallback: unknown argument 'expert_step'; expected one of "
-         r"\['batch_size', 'expert_method', 'expert_steps'"),
-        ({"callback": "sb3_multicritic.NoSuchCallback"}, r"callback 'sb3_multicritic.NoSuchCallback' is not an importable class path"),
+        (
+            {"callback": [{"sb3_multicritic.common.callbacks.BehaviorCloningCallback": {"expert_step": 10}}]},
+            r"callback sb3_multicritic.common.callbacks.BehaviorCloningCallback: unknown argument 'expert_step'; "
+            r"expected one of "
+            r"\['batch_size', 'expert_method', 'expert_steps'",
+        ),
+        (
+            {"callback": "sb3_multicritic.NoSuchCallback"},
+            r"callback 'sb3_multicritic.NoSuchCallback' is not an importable class path",
+        ),
     ],
 )
 def test_bad_config_files_are_refused_before_training(tmp_path, entry, match):
     path = tmp_path / "bad.yml"
     path.write_text(yaml.safe_dump({"sb3_multicritic/MultiAgentGoal-v0": entry}))
     with pytest.raises(ValueError, match=match):
-        main(["train", "--algo", "mcppo", "--env", "sb3_multicritic/MultiAgentGoal-v0", "--conf-file", str(path), "-f", str(tmp_path)])
+        main(
+            [
+                "train",
+                "--algo",
+                "mcppo",
+                "--env",
+                "sb3_multicritic/MultiAgentGoal-v0",
+                "--conf-file",
+                str(path),
+                "-f",
+                str(tmp_path),
+            ]
+        )
     assert not (tmp_path / "mcppo").exists()
 
 
@@ -97,7 +158,25 @@ def test_an_entry_with_vectorization_mode_trains_on_the_batched_env(tmp_path, mo
         return made[-1]
 
     monkeypatch.setattr(manager, "make_vec_env_from_id", recording)
-    main(["train", "--algo", "mcppo", "--env", "quad_envs/MultiQuadNav-v0", "-n", "256", "-f", str(tmp_path), "--eval-freq", "-1",
-          "--seed", "0", *SMALL, "vectorization_mode:'vector_entry_point'", "callback:None"])
+    main(
+        [
+            "train",
+            "--algo",
+            "mcppo",
+            "--env",
+            "quad_envs/MultiQuadNav-v0",
+            "-n",
+            "256",
+            "-f",
+            str(tmp_path),
+            "--eval-freq",
+            "-1",
+            "--seed",
+            "0",
+            *SMALL,
+            "vectorization_mode:'vector_entry_point'",
+            "callback:None",
+        ]
+    )
     assert len(made) == 1 and isinstance(made[0], GymnasiumVecEnv) and made[0].num_envs == 2
     assert len(list(tmp_path.glob("mcppo/*/*.zip"))) == 1

@@ -162,7 +162,10 @@ class MultiCriticRolloutBuffer(RolloutBuffer):
         return self._samples_class(
             self._sample_observations(batch_inds),
             self.to_torch(self.actions[batch_inds].astype(np.float32, copy=False)),
-            *(self.to_torch(self.__dict__[name][batch_inds]) for name in ("values", "log_probs", "advantages", "returns", "alive")),
+            *(
+                self.to_torch(self.__dict__[name][batch_inds])
+                for name in ("values", "log_probs", "advantages", "returns", "alive")
+            ),
         )
 
     _samples_class = MultiCriticRolloutBufferSamples

@@ -72,16 +72,32 @@ class BehaviorCloningCallback(BaseCallback):
         checkpoint keeps the actor frozen up to the same step
     """
 
-    def __init__(self, expert_method: str = "scripted_action", expert_steps: int = 40_000, noise_std: float = 0.3,
-                 n_epochs: int = 30, batch_size: int = 256, learning_rate: float = 1e-3, log_std: float | None = None,
-                 value_warmup_steps: int = 0, verbose: int = 0):
+    def __init__(
+        self,
+        expert_method: str = "scripted_action",
+        expert_steps: int = 40_000,
+        noise_std: float = 0.3,
+        n_epochs: int = 30,
+        batch_size: int = 256,
+        learning_rate: float = 1e-3,
+        log_std: float | None = None,
+        value_warmup_steps: int = 0,
+        verbose: int = 0,
+    ):
         super().__init__(verbose)
-        for name, value, least in (("expert_steps", expert_steps, 1), ("n_epochs", n_epochs, 1), ("batch_size", batch_size, 1),
-                                   ("value_warmup_steps", value_warmup_steps, 0)):
+        for name, value, least in (
+            ("expert_steps", expert_steps, 1),
+            ("n_epochs", n_epochs, 1),
+            ("batch_size", batch_size, 1),
+            ("value_warmup_steps", value_warmup_steps, 0),
+        ):
             if isinstance(value, bool) or not isinstance(value, int) or value < least:
                 raise ValueError(f"BehaviorCloningCallback: {name} must be an integer >= {least}, got {value!r}")
         if not noise_std >= 0 or not learning_rate > 0:
-            raise ValueError(f"BehaviorCloningCallback: expected noise_std >= 0 and learning_rate > 0, got {noise_std!r} and {learning_rate!r}")
+            raise ValueError(
+                "BehaviorCloningCallback: expected noise_std >= 0 and learning_rate > 0, "
+                f"got {noise_std!r} and {learning_rate!r}"
+            )
         self.expert_method, self.expert_steps, self.noise_std = expert_method, expert_steps, float(noise_std)
         self.n_epochs, self.batch_size, self.learning_rate, self.log_std = n_epochs, batch_size, float(learning_rate), log_std
         self.value_warmup_steps = value_warmup_steps
@@ -98,7 +114,9 @@ class BehaviorCloningCallback(BaseCallback):
         if self.model._n_updates > 0:
             return
         if self.log_std is not None and not isinstance(getattr(self.model.policy, "log_std", None), th.nn.Parameter):
-            raise ValueError(f"BehaviorCloningCallback: log_std={self.log_std} given, but {type(self.model.policy).__name__} has no log_std")
+            raise ValueError(
+                f"BehaviorCloningCallback: log_std={self.log_std} given, but {type(self.model.policy).__name__} has no log_std"
+            )
         if self.verbose >= 1:
             print(f"behavior cloning: collecting {self.expert_steps:,} steps of the expert {self.expert_method!r}")
         observations, labels = self._collect()
@@ -114,10 +132,15 @@ class BehaviorCloningCallback(BaseCallback):
     def _collect(self) -> tuple[np.ndarray, np.ndarray]:
         env, model = self.training_env, self.model
         if not isinstance(model.observation_space, spaces.Box) or not isinstance(model.action_space, spaces.Box):
-            raise ValueError(f"BehaviorCloningCallback needs Box observation and action spaces, got {model.observation_space} and {model.action_space}")
+            raise ValueError(
+                "BehaviorCloningCallback needs Box observation and action spaces, "
+                f"got {model.observation_space} and {model.action_space}"
+            )
         if not env.has_attr(self.expert_method):
-            raise ValueError(f"BehaviorCloningCallback: the training env has no method {self.expert_method!r} "
-                             f"(expected an env method returning the expert's action, e.g. MultiQuadNavEnv.scripted_action)")
+            raise ValueError(
+                f"BehaviorCloningCallback: the training env has no method {self.expert_method!r} "
+                f"(expected an env method returning the expert's action, e.g. MultiQuadNavEnv.scripted_action)"
+            )
         low, high = model.action_space.low, model.action_space.high
         rng = np.random.default_rng(model.seed)
         observations, labels = [], []
@@ -125,8 +148,10 @@ class BehaviorCloningCallback(BaseCallback):
         for _ in range(-(-self.expert_steps // env.num_envs)):
             actions = np.asarray(env.env_method(self.expert_method), dtype=np.float32)
             if actions.shape != (env.num_envs, *model.action_space.shape):
-                raise ValueError(f"BehaviorCloningCallback: {self.expert_method}() returned actions of shape {actions.shape[1:]}, "
-                                 f"expected the action space's {model.action_space.shape}")
+                raise ValueError(
+                    f"BehaviorCloningCallback: {self.expert_method}() returned actions of shape {actions.shape[1:]}, "
+                    f"expected the action space's {model.action_space.shape}"
+                )
             actions = np.clip(actions, low, high)
             observations.append(np.asarray(obs).copy())
             labels.append(actions)

@@ -29,9 +29,7 @@ def n_action_dims(action_space: spaces.Space) -> int:
         return len(action_space.nvec)
     if isinstance(action_space, spaces.MultiBinary):
         return int(th.tensor(action_space.shape).prod().item())
-    raise TypeError(
-        f"Unsupported action space {action_space}: expected Box, Discrete, MultiDiscrete or MultiBinary"
-    )
+    raise TypeError(f"Unsupported action space {action_space}: expected Box, Discrete, MultiDiscrete or MultiBinary")
 
 
 def log_prob_per_dim(distribution: Distribution, actions: th.Tensor) -> th.Tensor:

@@ -22,7 +22,9 @@ class JointEnv(gym.Env):
 
     metadata: dict[str, Any] = {"render_modes": []}
 
-    def _set_spaces(self, names: Sequence[str], observation_spaces: Sequence[gym.Space], action_spaces: Sequence[gym.Space]) -> None:
+    def _set_spaces(
+        self, names: Sequence[str], observation_spaces: Sequence[gym.Space], action_spaces: Sequence[gym.Space]
+    ) -> None:
         for name, kind, space in [(n, "observation", s) for n, s in zip(names, observation_spaces)] + [
             (n, "action", s) for n, s in zip(names, action_spaces)
         ]:
@@ -105,7 +107,9 @@ class MultiTaskEnv(JointEnv):
             self.copies = list(env)
             if not self.copies:
                 raise ValueError("MultiTaskEnv needs at least one env")
-        names = [f"copy {i} ({copy.spec.id if copy.spec else type(copy.unwrapped).__name__})" for i, copy in enumerate(self.copies)]
+        names = [
+            f"copy {i} ({copy.spec.id if copy.spec else type(copy.unwrapped).__name__})" for i, copy in enumerate(self.copies)
+        ]
         self._set_spaces(names, [c.observation_space for c in self.copies], [c.action_space for c in self.copies])
         self._last_obs: list[np.ndarray | None] = [None] * len(self.copies)
 
@@ -159,7 +163,9 @@ class PettingZooJointEnv(JointEnv):
         self.render_mode = getattr(env, "render_mode", None)
 
     def _observations(self, observations: dict[str, Any]) -> np.ndarray:
-        return self._joint_observation([observations.get(agent) if self.alive[i] else None for i, agent in enumerate(self.agents)])
+        return self._joint_observation(
+            [observations.get(agent) if self.alive[i] else None for i, agent in enumerate(self.agents)]
+        )
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
@@ -174,7 +180,9 @@ class PettingZooJointEnv(JointEnv):
         observations, rewards, terminations, truncations, infos = self.env.step(actions)
         vector = np.array([float(rewards.get(agent, 0.0)) if self.alive[i] else 0.0 for i, agent in enumerate(self.agents)])
         for i, agent in enumerate(self.agents):
-            if self.alive[i] and (terminations.get(agent, False) or truncations.get(agent, False) or agent not in observations):
+            if self.alive[i] and (
+                terminations.get(agent, False) or truncations.get(agent, False) or agent not in observations
+            ):
                 self.alive[i] = False
                 self._ended_by_truncation[i] = bool(truncations.get(agent, False)) and not terminations.get(agent, False)
         terminated, truncated = self._episode_end()

@@ -7,7 +7,8 @@ def similarity(reward_vector: np.ndarray) -> float:
     """
     Similarity of the components of a mean reward vector: :math:`S(\\hat r) = 1 - |1 - \\cos(\\hat r, \\mathbf{1})|`.
 
-    :math:`\\cos(\\hat r, \\mathbf{1}) = \\hat r \\cdot \\mathbf{1} / (|\\hat r|\\,|\\mathbf{1}|)`. The ideal value 1.0 means all
+    :math:`\\cos(\\hat r, \\mathbf{1}) = \\hat r \\cdot \\mathbf{1} / (|\\hat r|\\,|\\mathbf{1}|)`.
+    The ideal value 1.0 means all
     components are equal and positive; equal negative components give -1.0. For the zero vector the
     cosine is undefined; all its components are equal, so its similarity is defined as 1.0.
 

@@ -47,7 +47,9 @@ class EnsembleCritic(nn.Module):
         self.net_arch = list(net_arch)
         self.activation = activation_fn()
         dims = [input_dim, *self.net_arch]
-        self.weights = nn.ParameterList([nn.Parameter(th.empty(n_critics, d_in, d_out)) for d_in, d_out in zip(dims, dims[1:])])
+        self.weights = nn.ParameterList(
+            [nn.Parameter(th.empty(n_critics, d_in, d_out)) for d_in, d_out in zip(dims, dims[1:])]
+        )
         self.biases = nn.ParameterList([nn.Parameter(th.empty(n_critics, 1, d_out)) for d_out in dims[1:]])
         self.output_weight = nn.Parameter(th.empty(n_critics, dims[-1]))
         self.output_bias = nn.Parameter(th.empty(n_critics))
@@ -133,7 +135,9 @@ class AgentwiseMLP(nn.Module):
     :param out_dim: size of a final linear layer per agent (0: none, the last hidden layer is the output)
     """
 
-    def __init__(self, n_agents: int, slot_dim: int, net_arch: Sequence[int], activation_fn: type[nn.Module], out_dim: int = 0):
+    def __init__(
+        self, n_agents: int, slot_dim: int, net_arch: Sequence[int], activation_fn: type[nn.Module], out_dim: int = 0
+    ):
         super().__init__()
         self.n_agents, self.slot_dim = n_agents, slot_dim
         self.net = nn.Sequential(*create_mlp(slot_dim, out_dim, list(net_arch), activation_fn))
@@ -168,7 +172,9 @@ def _check_agent_slots(observation_space: spaces.Space, action_space: spaces.Spa
         raise ValueError(f"shared_actor needs a flat Box observation space, got {observation_space}")
     for name, size in (("observation", observation_space.shape[0]), ("action", get_action_dim(action_space))):
         if size % n_agents:
-            raise ValueError(f"shared_actor: the {name} has {size} values, which do not split into {n_agents} equal agent slots")
+            raise ValueError(
+                f"shared_actor: the {name} has {size} values, which do not split into {n_agents} equal agent slots"
+            )
 
 
 class MultiCriticPolicy(ActorCriticPolicy):
@@ -232,22 +238,32 @@ class MultiCriticPolicy(ActorCriticPolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(critic=self.critic, n_critics=self.n_critics, critic_net_arch=self.critic_net_arch, shared_actor=self.shared_actor)
+        data.update(
+            critic=self.critic, n_critics=self.n_critics, critic_net_arch=self.critic_net_arch, shared_actor=self.shared_actor
+        )
         return data
 
     def _build_mlp_extractor(self) -> None:
         net_arch = self.net_arch
-        pi_arch, vf_arch = (net_arch.get("pi", []), net_arch.get("vf", [])) if isinstance(net_arch, dict) else (net_arch, net_arch)
+        pi_arch, vf_arch = (
+            (net_arch.get("pi", []), net_arch.get("vf", [])) if isinstance(net_arch, dict) else (net_arch, net_arch)
+        )
         if self.critic == "multi":
             vf_arch = []  # the value networks live in ``value_net``; the extractor only feeds them the features
         elif self.critic == "hybrid":
             vf_arch = self.critic_net_arch
         # A shared actor replaces the extractor's policy network below; the extractor then passes the features on.
         actor_arch = [] if self.shared_actor else pi_arch
-        self.mlp_extractor = MlpExtractor(self.features_dim, net_arch=dict(pi=list(actor_arch), vf=list(vf_arch)),
-                                          activation_fn=self.activation_fn, device=self.device)
+        self.mlp_extractor = MlpExtractor(
+            self.features_dim,
+            net_arch=dict(pi=list(actor_arch), vf=list(vf_arch)),
+            activation_fn=self.activation_fn,
+            device=self.device,
+        )
         if self.shared_actor:
-            actor = AgentwiseMLP(self.n_critics, self.features_dim // self.n_critics, pi_arch, self.activation_fn).to(self.device)
+            actor = AgentwiseMLP(self.n_critics, self.features_dim // self.n_critics, pi_arch, self.activation_fn).to(
+                self.device
+            )
             self.mlp_extractor.policy_net = actor
             self.mlp_extractor.latent_dim_pi = self.n_critics * actor.out_dim
 
@@ -319,4 +335,11 @@ class MultiCriticMultiInputPolicy(MultiCriticPolicy):
         super().__init__(*args, features_extractor_class=features_extractor_class, **kwargs)
 
 
-__all__ = ["AgentwiseMLP", "CriticList", "EnsembleCritic", "MultiCriticCnnPolicy", "MultiCriticMultiInputPolicy", "MultiCriticPolicy"]
+__all__ = [
+    "AgentwiseMLP",
+    "CriticList",
+    "EnsembleCritic",
+    "MultiCriticCnnPolicy",
+    "MultiCriticMultiInputPolicy",
+    "MultiCriticPolicy",
+]

@@ -104,7 +104,11 @@ class GymnasiumVecEnv(VecEnv):
         return per_env
 
     def reset(self) -> VecEnvObs:
-        seeds = None if all(seed is None for seed in self._seeds) else [s if s is not None else np.random.randint(2**31) for s in self._seeds]
+        seeds = (
+            None
+            if all(seed is None for seed in self._seeds)
+            else [s if s is not None else np.random.randint(2**31) for s in self._seeds]
+        )
         options = self._options[0] if self._options[0] else None
         obs, infos = self.vector_env.reset(seed=seeds, options=options)
         self.reset_infos = self._split_infos(infos)
@@ -159,7 +163,11 @@ class GymnasiumVecEnv(VecEnv):
             for i in np.flatnonzero(dones):
                 info = per_env[i]
                 info["terminal_observation"] = final_obs[i] if final_obs is not None else None
-                info["episode"] = {"r": round(float(self._episode_returns[i]), 6), "l": int(self._episode_lengths[i]), "t": elapsed}
+                info["episode"] = {
+                    "r": round(float(self._episode_returns[i]), 6),
+                    "l": int(self._episode_lengths[i]),
+                    "t": elapsed,
+                }
                 if self._episode_vectors is not None:
                     info["episode_vector"] = episode_vector_info(self._episode_vectors[i], int(self._episode_lengths[i]))
                     self._episode_vectors[i] = 0.0
@@ -184,7 +192,9 @@ class GymnasiumVecEnv(VecEnv):
             raise ValueError(f"set_attr({attr_name!r}) on some envs only: a vector env has one attribute for all its envs")
         setattr(self.vector_env, attr_name, value)
 
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
         result = getattr(self.vector_env, method_name)(*method_args, **method_kwargs)
         return self._rows(result, self._get_indices(indices))
 
@@ -213,8 +223,13 @@ class GymnasiumVecEnv(VecEnv):
 VECTORIZATION_MODES = ("sync", "vector_entry_point")
 
 
-def make_vec_env_from_id(env_id: str, n_envs: int, seed: int | None = None, env_kwargs: dict[str, Any] | None = None,
-                         vectorization_mode: str = "sync") -> VecEnv:
+def make_vec_env_from_id(
+    env_id: str,
+    n_envs: int,
+    seed: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    vectorization_mode: str = "sync",
+) -> VecEnv:
     """
     The training VecEnv of an env id: SB3's ``make_vec_env`` (``DummyVecEnv`` of ``Monitor``-wrapped envs) with
     ``vectorization_mode="sync"``, or with ``"vector_entry_point"`` the id's batched env
@@ -232,8 +247,12 @@ def make_vec_env_from_id(env_id: str, n_envs: int, seed: int | None = None, env_
     if vectorization_mode == "sync":
         return make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
     if gym.spec(env_id).vector_entry_point is None:
-        raise ValueError(f"vectorization_mode='vector_entry_point': {env_id} has no vector entry point (no batched env); "
-                         "use vectorization_mode='sync'")
-    venv = GymnasiumVecEnv(gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **(env_kwargs or {})))
+        raise ValueError(
+            f"vectorization_mode='vector_entry_point': {env_id} has no vector entry point (no batched env); "
+            "use vectorization_mode='sync'"
+        )
+    venv = GymnasiumVecEnv(
+        gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **(env_kwargs or {}))
+    )
     venv.seed(seed)
     return venv

@@ -10,7 +10,9 @@ from stable_baselines3.common.vec_env import VecEnv
 def _check_obs(venv: VecEnv, obs: Any, where: str) -> None:
     space = venv.observation_space
     assert isinstance(obs, np.ndarray), f"{where}: observations must be a numpy array, got {type(obs).__name__}"
-    assert obs.shape == (venv.num_envs, *space.shape), f"{where}: observations of shape {obs.shape}, expected {(venv.num_envs, *space.shape)}"
+    assert obs.shape == (venv.num_envs, *space.shape), (
+        f"{where}: observations of shape {obs.shape}, expected {(venv.num_envs, *space.shape)}"
+    )
     assert obs.dtype == space.dtype, f"{where}: observations of dtype {obs.dtype}, expected {space.dtype}"
     for i, row in enumerate(obs):
         assert space.contains(row), f"{where}: the observation of env {i} is outside the observation space"
@@ -30,7 +32,9 @@ def check_vec_env(venv: VecEnv, steps: int = 100, seed: int = 0) -> None:
     """
     n = venv.num_envs
     assert isinstance(n, int) and n >= 1, f"num_envs must be a positive int, got {n!r}"
-    assert isinstance(venv.observation_space, spaces.Box) and isinstance(venv.action_space, spaces.Space), "spaces of one env are needed"
+    assert isinstance(venv.observation_space, spaces.Box) and isinstance(venv.action_space, spaces.Space), (
+        "spaces of one env are needed"
+    )
     assert len(venv.reset_infos) == n, f"reset_infos has {len(venv.reset_infos)} entries, expected {n}"
 
     def rollout() -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -38,23 +42,39 @@ def check_vec_env(venv: VecEnv, steps: int = 100, seed: int = 0) -> None:
         venv.action_space.seed(seed)
         obs = venv.reset()
         _check_obs(venv, obs, "reset")
-        assert len(venv.reset_infos) == n and all(isinstance(info, dict) for info in venv.reset_infos), "reset_infos: one dict per env"
+        assert len(venv.reset_infos) == n and all(isinstance(info, dict) for info in venv.reset_infos), (
+            "reset_infos: one dict per env"
+        )
         observations, rewards = [obs], []
         for t in range(steps):
             actions = np.stack([venv.action_space.sample() for _ in range(n)])
             obs, reward, dones, infos = venv.step(actions)
             _check_obs(venv, obs, f"step {t}")
-            assert isinstance(reward, np.ndarray) and reward.shape == (n,), f"step {t}: rewards of shape {np.shape(reward)}, expected ({n},)"
-            assert np.issubdtype(reward.dtype, np.floating) and np.all(np.isfinite(reward)), f"step {t}: rewards must be finite floats"
-            assert isinstance(dones, np.ndarray) and dones.shape == (n,) and dones.dtype == bool, f"step {t}: dones must be a ({n},) bool array"
-            assert isinstance(infos, (list, tuple)) and len(infos) == n and all(isinstance(i, dict) for i in infos), f"step {t}: one info dict per env"
+            assert isinstance(reward, np.ndarray) and reward.shape == (n,), (
+                f"step {t}: rewards of shape {np.shape(reward)}, expected ({n},)"
+            )
+            assert np.issubdtype(reward.dtype, np.floating) and np.all(np.isfinite(reward)), (
+                f"step {t}: rewards must be finite floats"
+            )
+            assert isinstance(dones, np.ndarray) and dones.shape == (n,) and dones.dtype == bool, (
+                f"step {t}: dones must be a ({n},) bool array"
+            )
+            assert isinstance(infos, (list, tuple)) and len(infos) == n and all(isinstance(i, dict) for i in infos), (
+                f"step {t}: one info dict per env"
+            )
             for i in np.flatnonzero(dones):
                 info = infos[i]
                 assert "terminal_observation" in info, f"step {t}: env {i} ended without info['terminal_observation']"
-                assert venv.observation_space.contains(info["terminal_observation"]), f"step {t}: env {i}'s terminal observation is outside the space"
-                assert isinstance(info.get("TimeLimit.truncated"), (bool, np.bool_)), f"step {t}: env {i} ended without a bool info['TimeLimit.truncated']"
+                assert venv.observation_space.contains(info["terminal_observation"]), (
+                    f"step {t}: env {i}'s terminal observation is outside the space"
+                )
+                assert isinstance(info.get("TimeLimit.truncated"), (bool, np.bool_)), (
+                    f"step {t}: env {i} ended without a bool info['TimeLimit.truncated']"
+                )
                 episode = info.get("episode")
-                assert isinstance(episode, dict) and {"r", "l", "t"} <= set(episode), f"step {t}: env {i} ended without Monitor's info['episode']"
+                assert isinstance(episode, dict) and {"r", "l", "t"} <= set(episode), (
+                    f"step {t}: env {i} ended without Monitor's info['episode']"
+                )
             observations.append(obs)
             rewards.append(reward)
         return observations, rewards
@@ -65,6 +85,8 @@ def check_vec_env(venv: VecEnv, steps: int = 100, seed: int = 0) -> None:
     for t, (a, b) in enumerate(zip(first[1], second[1])):
         assert np.array_equal(a, b), f"the same seed gave other rewards at step {t}"
 
-    assert venv.has_attr("observation_space") and not venv.has_attr("no_such_attribute_xyz"), "has_attr must tell attributes apart"
+    assert venv.has_attr("observation_space") and not venv.has_attr("no_such_attribute_xyz"), (
+        "has_attr must tell attributes apart"
+    )
     assert len(venv.get_attr("observation_space")) == n, "get_attr must answer one value per env"
     assert len(venv.get_attr("observation_space", indices=[0])) == 1, "get_attr must honour indices"

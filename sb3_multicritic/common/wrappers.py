@@ -61,7 +61,9 @@ def _explain_bad_reward_vectors(infos: Sequence[dict[str, Any]], reward_key: str
                 f"one reward per critic (n_critics={n_critics}). The length must stay the same at every step."
             )
         if not np.all(np.isfinite(vector)):
-            raise ValueError(f"Env {env_idx} returned info[{reward_key!r}] = {vector.tolist()}: NaN or inf in the reward vector")
+            raise ValueError(
+                f"Env {env_idx} returned info[{reward_key!r}] = {vector.tolist()}: NaN or inf in the reward vector"
+            )
         rows.append(vector)
     return np.stack(rows)
 
@@ -142,7 +144,9 @@ class VectorRewardWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
-        vector = np.asarray(info[MO_GYMNASIUM_KEY] if np.ndim(reward) == 0 and MO_GYMNASIUM_KEY in info else reward, dtype=np.float32)
+        vector = np.asarray(
+            info[MO_GYMNASIUM_KEY] if np.ndim(reward) == 0 and MO_GYMNASIUM_KEY in info else reward, dtype=np.float32
+        )
         if vector.shape != self.reward_space.shape:
             raise ValueError(
                 f"The env returned a reward of shape {vector.shape}, expected a vector of shape {self.reward_space.shape} "

@@ -1,8 +1,8 @@
 """``python -m sb3_multicritic.experiments run|report``: the paper's critic-comparison grid and its report.
 
-    python -m sb3_multicritic.experiments run --profile quick --root results/quick
-    python -m sb3_multicritic.experiments run --profile paper --root results/paper --backend ray --ray-address auto
-    python -m sb3_multicritic.experiments report --root results/quick --out docs/results
+python -m sb3_multicritic.experiments run --profile quick --root results/quick
+python -m sb3_multicritic.experiments run --profile paper --root results/paper --backend ray --ray-address auto
+python -m sb3_multicritic.experiments report --root results/quick --out docs/results
 """
 
 import argparse
@@ -18,8 +18,9 @@ from sb3_multicritic.experiments.report import write_report
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m sb3_multicritic.experiments", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python -m sb3_multicritic.experiments", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="run the grid (complete runs are skipped, interrupted ones resume)")
     run.add_argument("--profile", choices=sorted(PROFILES), default="quick")
@@ -39,8 +40,12 @@ def main(argv: list[str] | None = None) -> None:
     add_debug_flag(parser)
     args = parser.parse_args(argv)
     if args.command == "run":
-        for flag, values in (("--seeds", [args.seeds]), ("--timesteps", [args.timesteps]), ("--workers", [args.workers]),
-                             ("--n-drones", args.n_drones or [])):
+        for flag, values in (
+            ("--seeds", [args.seeds]),
+            ("--timesteps", [args.timesteps]),
+            ("--workers", [args.workers]),
+            ("--n-drones", args.n_drones or []),
+        ):
             bad = [value for value in values if value is not None and value < 1]
             if bad:
                 parser.error(f"{flag} must be positive integers, got {bad[0]}")
@@ -59,14 +64,18 @@ def main(argv: list[str] | None = None) -> None:
     try:
         results = run_grid(specs, args.root, backend=args.backend, workers=args.workers, ray_address=args.ray_address)
     except KeyboardInterrupt:
-        console.print(f"interrupted: complete runs are kept in {args.root}; the same command again resumes the others "
-                      "from their last checkpoints")
+        console.print(
+            f"interrupted: complete runs are kept in {args.root}; the same command again resumes the others "
+            "from their last checkpoints"
+        )
         raise SystemExit(130) from None
     table = Table(title="grid")
     for column in ("run", "status"):
         table.add_column(column)
     for result in results:
-        table.add_row(result["name"], result["status"] + (f": {result['error'].splitlines()[-1]}" if "error" in result else ""))
+        table.add_row(
+            result["name"], result["status"] + (f": {result['error'].splitlines()[-1]}" if "error" in result else "")
+        )
     console.print(table)
     console.print(dict(Counter(result["status"] for result in results)))
     if any(result["status"] in ("failed", "busy") for result in results):

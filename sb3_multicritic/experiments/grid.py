@@ -27,10 +27,20 @@ if TYPE_CHECKING:
 
 #: ``quick`` fits the 2-core development machine in about an hour; ``paper`` is the paper's grid, for a cluster.
 PROFILES: dict[str, dict[str, Any]] = {
-    "quick": dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=[2, 4, 6], critics=["single", "hybrid", "multi"], seeds=5,
-                  timesteps=80_000),
-    "paper": dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=[2, 3, 4, 5, 6, 7, 10, 14], critics=["single", "hybrid", "multi"],
-                  seeds=8, timesteps=2_000_000),
+    "quick": dict(
+        env_id="quad_envs/MultiQuadNav-v0",
+        n_drones=[2, 4, 6],
+        critics=["single", "hybrid", "multi"],
+        seeds=5,
+        timesteps=80_000,
+    ),
+    "paper": dict(
+        env_id="quad_envs/MultiQuadNav-v0",
+        n_drones=[2, 3, 4, 5, 6, 7, 10, 14],
+        critics=["single", "hybrid", "multi"],
+        seeds=8,
+        timesteps=2_000_000,
+    ),
 }
 #: rl_zoo3 keys of a zoo_configs entry that are not MultiCriticPPO arguments.
 _ZOO_ONLY = ("n_envs", "n_timesteps", "policy", "env_kwargs", "normalize", "callback", "vectorization_mode")
@@ -56,9 +66,17 @@ class RunSpec:
         return f"{self.env_id.replace('/', '-')}/n{self.n_drones}/{self.critic}/seed{self.seed}"
 
 
-def grid(env_id: str, n_drones: list[int], critics: list[str], seeds: int, timesteps: int,
-         hyperparams: dict[str, Any] | None = None, eval_episodes: int = 10,
-         env_kwargs: dict[str, Any] | None = None, from_scratch: bool = False) -> list[RunSpec]:
+def grid(
+    env_id: str,
+    n_drones: list[int],
+    critics: list[str],
+    seeds: int,
+    timesteps: int,
+    hyperparams: dict[str, Any] | None = None,
+    eval_episodes: int = 10,
+    env_kwargs: dict[str, Any] | None = None,
+    from_scratch: bool = False,
+) -> list[RunSpec]:
     """
     Every (n, critic, seed) run, seeds first so that an interrupted grid has comparable cells done.
 
@@ -73,7 +91,9 @@ def grid(env_id: str, n_drones: list[int], critics: list[str], seeds: int, times
     env_kwargs = zoo_env_kwargs(env_id) if env_kwargs is None else env_kwargs
     return [
         RunSpec(env_id, n, critic, seed, int(timesteps), hyperparams, eval_episodes, env_kwargs)
-        for seed in range(seeds) for n in n_drones for critic in critics
+        for seed in range(seeds)
+        for n in n_drones
+        for critic in critics
     ]
 
 
@@ -99,8 +119,11 @@ def zoo_hyperparams(env_id: str) -> dict[str, Any]:
     from stable_baselines3.common.utils import LinearSchedule
 
     path, entry = _zoo_entry(env_id)
-    hyperparams = {key: value for key, value in entry.items()
-                   if key in ("n_envs", "callback", "vectorization_mode") or key not in _ZOO_ONLY and key != "critic"}
+    hyperparams = {
+        key: value
+        for key, value in entry.items()
+        if key in ("n_envs", "callback", "vectorization_mode") or key not in _ZOO_ONLY and key != "critic"
+    }
     if isinstance(hyperparams.get("policy_kwargs"), str):
         hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"], {"__builtins__": {}}, {"dict": dict, "nn": th.nn})
     for key in ("learning_rate", "clip_range", "clip_range_vf"):
@@ -108,7 +131,7 @@ def zoo_hyperparams(env_id: str) -> dict[str, Any]:
         if isinstance(value, str):
             if not value.startswith("lin_"):
                 raise ValueError(f"{path}: {env_id}: {key}={value!r}; expected a number or 'lin_<number>'")
-            hyperparams[key] = LinearSchedule(float(value[len("lin_"):]), 0.0, 1.0)
+            hyperparams[key] = LinearSchedule(float(value[len("lin_") :]), 0.0, 1.0)
     return hyperparams
 
 
@@ -232,8 +255,10 @@ def _worker(spec: RunSpec, root: str, results: Any, parent_pid: int) -> None:
 def _worker_died(spec: RunSpec, root: Path, exitcode: int | None) -> dict[str, Any]:
     """The result of a run whose worker process died without a result; ``error.txt`` says how."""
     how = f"was killed by signal {-exitcode}" if exitcode is not None and exitcode < 0 else f"exited with code {exitcode}"
-    error = (f"the worker process training {spec.name} {how} before finishing the run; run the grid again to resume it "
-             "from its last checkpoint")
+    error = (
+        f"the worker process training {spec.name} {how} before finishing the run; run the grid again to resume it "
+        "from its last checkpoint"
+    )
     (root / spec.name).mkdir(parents=True, exist_ok=True)
     (root / spec.name / "error.txt").write_text(error + "\n")
     return dict(name=spec.name, status="failed", error=error)
@@ -261,8 +286,12 @@ def _run_in_worker_processes(specs: list[RunSpec], root: Path, workers: int) -> 
             while queue and len(running) < workers:
                 index = queue.pop(0)
                 receiver, sender = context.Pipe(duplex=False)
-                process = context.Process(target=_worker, args=(specs[index], str(root), sender, os.getpid()), daemon=True,
-                                          name=f"grid worker: {specs[index].name}")
+                process = context.Process(
+                    target=_worker,
+                    args=(specs[index], str(root), sender, os.getpid()),
+                    daemon=True,
+                    name=f"grid worker: {specs[index].name}",
+                )
                 process.start()
                 sender.close()
                 running[process.sentinel] = (index, process, receiver)
@@ -315,8 +344,16 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     logger = attempt_logger(folder)
     model_kwargs = dict(policy="MlpPolicy", critic=spec.critic, seed=spec.seed, **hyperparams)
     save_freq = max(spec.timesteps // 10, 1)
-    model = train_with_checkpoints(MultiCriticPPO, env, spec.timesteps, folder, save_freq, model_kwargs=model_kwargs,
-                                   callback=CallbackList(callbacks), logger=logger)
+    model = train_with_checkpoints(
+        MultiCriticPPO,
+        env,
+        spec.timesteps,
+        folder,
+        save_freq,
+        model_kwargs=model_kwargs,
+        callback=CallbackList(callbacks),
+        logger=logger,
+    )
     save_atomically(model, folder / "model.zip")
     env.close()
 
@@ -324,8 +361,14 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     metrics = evaluate(model, eval_env, spec.eval_episodes, seed=1_000_000 + 1000 * spec.seed)
     eval_env.close()
     rollout = model.n_steps * model.n_envs
-    return dict(**asdict(spec), num_timesteps=int(model.num_timesteps), iterations=int(model.num_timesteps // rollout),
-                wall_seconds=time.perf_counter() - started, machine=machine(), **metrics)
+    return dict(
+        **asdict(spec),
+        num_timesteps=int(model.num_timesteps),
+        iterations=int(model.num_timesteps // rollout),
+        wall_seconds=time.perf_counter() - started,
+        machine=machine(),
+        **metrics,
+    )
 
 
 def machine() -> dict[str, Any]:
@@ -335,13 +378,21 @@ def machine() -> dict[str, Any]:
     import stable_baselines3
     import torch
 
-    return dict(platform=platform.platform(), processor=platform.processor() or platform.machine(), cpus=os.cpu_count(),
-                python=platform.python_version(), torch=torch.__version__, stable_baselines3=stable_baselines3.__version__,
-                gymnasium=gymnasium.__version__, pybullet_api=pybullet.getAPIVersion())
+    return dict(
+        platform=platform.platform(),
+        processor=platform.processor() or platform.machine(),
+        cpus=os.cpu_count(),
+        python=platform.python_version(),
+        torch=torch.__version__,
+        stable_baselines3=stable_baselines3.__version__,
+        gymnasium=gymnasium.__version__,
+        pybullet_api=pybullet.getAPIVersion(),
+    )
 
 
-def run_grid(specs: list[RunSpec], root: str | Path, backend: str = "local", workers: int | None = None,
-             ray_address: str | None = None) -> list[dict[str, Any]]:
+def run_grid(
+    specs: list[RunSpec], root: str | Path, backend: str = "local", workers: int | None = None, ray_address: str | None = None
+) -> list[dict[str, Any]]:
     """
     Run every spec: local worker processes (one torch thread each, a fresh one per run; with one worker, in this
     process) or Ray tasks.
@@ -364,8 +415,9 @@ def run_grid(specs: list[RunSpec], root: str | Path, backend: str = "local", wor
         ray = require("ray", "distributed")
         started = not ray.is_initialized()
         if started:
-            ray.init(address=ray_address, num_cpus=None if ray_address else workers, include_dashboard=False,
-                     log_to_driver=False)
+            ray.init(
+                address=ray_address, num_cpus=None if ray_address else workers, include_dashboard=False, log_to_driver=False
+            )
         try:
             task = ray.remote(num_cpus=1)(run_one)
             return ray.get([task.remote(spec, str(root)) for spec in specs])

@@ -51,8 +51,13 @@ def summarize(runs: list[dict[str, Any]]) -> dict[tuple[str, int, str], dict[str
         stats = {}
         for metric in ("aggregated_reward", "similarity"):
             values = np.array([run[metric] for run in cell])
-            stats[metric] = dict(mean=float(values.mean()), std=float(values.std()), min=float(values.min()), max=float(values.max()),
-                                 values=values.tolist())
+            stats[metric] = dict(
+                mean=float(values.mean()),
+                std=float(values.std()),
+                min=float(values.min()),
+                max=float(values.max()),
+                values=values.tolist(),
+            )
         stats.update(
             seeds=len(cell),
             iterations=float(np.mean([run["iterations"] for run in cell])),
@@ -68,20 +73,28 @@ def setup_lines(runs: list[dict[str, Any]]) -> list[str]:
     """What the runs were: budget, seeds, evaluation episodes, hyperparameters, wall time and machine."""
     budgets = sorted({run["timesteps"] for run in runs})
     seeds = sorted({run["seed"] for run in runs})
-    lines = ["## Setup", "", f"- {len(runs)} runs; budget per run: {', '.join(f'{b:,}' for b in budgets)} env steps; "
-             f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}); deterministic evaluation over "
-             f"{', '.join(str(e) for e in sorted({run['eval_episodes'] for run in runs}))} episodes per run."]
+    lines = [
+        "## Setup",
+        "",
+        f"- {len(runs)} runs; budget per run: {', '.join(f'{b:,}' for b in budgets)} env steps; "
+        f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}); deterministic evaluation over "
+        f"{', '.join(str(e) for e in sorted({run['eval_episodes'] for run in runs}))} episodes per run.",
+    ]
     hyperparams = {json.dumps(run["hyperparams"], sort_keys=True) for run in runs}
     lines += [f"- Hyperparameters (the same for every critic): `{h}`." for h in sorted(hyperparams)]
     env_kwargs = {json.dumps(run.get("env_kwargs") or {}, sort_keys=True) for run in runs} - {"{}"}
     lines += [f"- Env arguments besides the number of drones: `{e}`." for e in sorted(env_kwargs)]
     walls = [run["wall_seconds"] for run in runs if "wall_seconds" in run]
     if walls:
-        lines.append(f"- Wall time: {sum(walls) / 3600:.2f} h of runs in all (median {np.median(walls):.0f} s per run, one core each).")
+        lines.append(
+            f"- Wall time: {sum(walls) / 3600:.2f} h of runs in all (median {np.median(walls):.0f} s per run, one core each)."
+        )
     for described in sorted({json.dumps(run["machine"], sort_keys=True) for run in runs if "machine" in run}):
         m = json.loads(described)
-        lines.append(f"- Machine: {m['platform']}, {m['cpus']} CPUs, Python {m['python']}, torch {m['torch']}, "
-                     f"Stable-Baselines3 {m['stable_baselines3']}, Gymnasium {m['gymnasium']}.")
+        lines.append(
+            f"- Machine: {m['platform']}, {m['cpus']} CPUs, Python {m['python']}, torch {m['torch']}, "
+            f"Stable-Baselines3 {m['stable_baselines3']}, Gymnasium {m['gymnasium']}."
+        )
     return [*lines, ""]
 
 
@@ -99,26 +112,48 @@ def markdown_tables(summary: dict[tuple[str, int, str], dict[str, Any]]) -> str:
     keys = sorted(summary, key=lambda key: (key[0], key[1], CRITIC_ORDER.index(key[2]) if key[2] in CRITIC_ORDER else 9))
     out = []
     for metric, title in (("aggregated_reward", "Aggregated reward"), ("similarity", "Similarity")):
-        out += [f"### {title} (over seeds)", "", "| env | n | critic | seeds | mean | std | min | max | iterations |",
-                "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        out += [
+            f"### {title} (over seeds)",
+            "",
+            "| env | n | critic | seeds | mean | std | min | max | iterations |",
+            "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+        ]
         for key in keys:
             s, m = summary[key], summary[key][metric]
-            out.append(f"| {key[0]} | {key[1]} | {key[2]} | {s['seeds']} | {m['mean']:.4g} | {m['std']:.4g} | {m['min']:.4g} | "
-                       f"{m['max']:.4g} | {s['iterations']:.0f} |")
+            out.append(
+                f"| {key[0]} | {key[1]} | {key[2]} | {s['seeds']} | {m['mean']:.4g} | {m['std']:.4g} | {m['min']:.4g} | "
+                f"{m['max']:.4g} | {s['iterations']:.0f} |"
+            )
         out.append("")
-    out += ["### Success and collisions (deterministic evaluation, mean over seeds)", "",
-            "| env | n | critic | success rate | collision rate | drones at target |", "| --- | ---: | --- | ---: | ---: | ---: |"]
-    out += [f"| {k[0]} | {k[1]} | {k[2]} | {summary[k]['success_rate']:.2f} | {summary[k]['collision_rate']:.2f} | "
-            f"{summary[k]['at_target_rate']:.2f} |" for k in keys]
-    out += ["", "### Multi vs single (Welch t-test on the aggregated reward)", "",
-            "| env | n | multi mean | single mean | difference | ratio | p-value |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    out += [
+        "### Success and collisions (deterministic evaluation, mean over seeds)",
+        "",
+        "| env | n | critic | success rate | collision rate | drones at target |",
+        "| --- | ---: | --- | ---: | ---: | ---: |",
+    ]
+    out += [
+        f"| {k[0]} | {k[1]} | {k[2]} | {summary[k]['success_rate']:.2f} | {summary[k]['collision_rate']:.2f} | "
+        f"{summary[k]['at_target_rate']:.2f} |"
+        for k in keys
+    ]
+    out += [
+        "",
+        "### Multi vs single (Welch t-test on the aggregated reward)",
+        "",
+        "| env | n | multi mean | single mean | difference | ratio | p-value |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
     for env_id, n in sorted({(k[0], k[1]) for k in keys}):
         multi, single = summary.get((env_id, n, "multi")), summary.get((env_id, n, "single"))
         if multi and single:
             a, b = multi["aggregated_reward"], single["aggregated_reward"]
-            ratio = f"{a['mean'] / b['mean']:.2f}" if a["mean"] > 0 and b["mean"] > 0 else "n/a"  # a ratio needs two positive means
-            out.append(f"| {env_id} | {n} | {a['mean']:.4g} | {b['mean']:.4g} | {a['mean'] - b['mean']:.4g} | {ratio} | "
-                       f"{welch_p_value(a['values'], b['values']):.3g} |")
+            ratio = (
+                f"{a['mean'] / b['mean']:.2f}" if a["mean"] > 0 and b["mean"] > 0 else "n/a"
+            )  # a ratio needs two positive means
+            out.append(
+                f"| {env_id} | {n} | {a['mean']:.4g} | {b['mean']:.4g} | {a['mean'] - b['mean']:.4g} | {ratio} | "
+                f"{welch_p_value(a['values'], b['values']):.3g} |"
+            )
     return "\n".join(out) + "\n"
 
 
@@ -143,17 +178,25 @@ def write_report(root: str | Path, out: str | Path) -> Path:
             if (run["env_id"], run["n_drones"]) == (env_id, n):
                 by_critic[run["critic"]].append(progress_rows(root / _run_name(run)))
         stem = f"{env_id.replace('/', '-')}_n{n}"
-        for key, label in (("rollout/aggregated_reward", "reward"), ("rollout/similarity", "similarity"), ("rollout/ep_len_mean", "episode_length")):
+        for key, label in (
+            ("rollout/aggregated_reward", "reward"),
+            ("rollout/similarity", "similarity"),
+            ("rollout/ep_len_mean", "episode_length"),
+        ):
             path = out / "figures" / f"{stem}_{label}.png"
             if plot_learning_curves_from_logs(by_critic, key, path, title=f"{env_id}, n = {n}: {key}"):
                 figures.append(path)
         for critic, logs in by_critic.items():
-            rewards = [np.array([[row.get(f"rollout/ep_rew_{i}_mean", np.nan) for i in range(n)] for row in log]) for log in logs]
+            rewards = [
+                np.array([[row.get(f"rollout/ep_rew_{i}_mean", np.nan) for i in range(n)] for row in log]) for log in logs
+            ]
             finite = [r[np.isfinite(r).all(axis=1)] for r in rewards]
             finite = [r for r in finite if len(r)]
             if finite:
                 early, late = np.mean([r[0] for r in finite], axis=0), np.mean([r[-1] for r in finite], axis=0)
-                figures.append(plot_radar(early, late, out / "figures" / f"{stem}_{critic}_radar.png", title=f"n = {n}, {critic}"))
+                figures.append(
+                    plot_radar(early, late, out / "figures" / f"{stem}_{critic}_radar.png", title=f"n = {n}, {critic}")
+                )
     lines = ["# Results", "", *setup_lines(runs)]
     missing = incomplete(root)
     if missing:  # the tables cover complete runs only: say which are not

@@ -278,7 +278,8 @@ class MultiCriticPPO(PPO):
         if vector is None:
             raise ValueError(
                 f"critic={self.critic!r} needs a reward vector: the env declares no reward_space and its first step's "
-                f"info has neither {self.reward_key!r} nor 'vector_reward' (info keys: {sorted(infos[0]) if len(infos) else 'no infos'})."
+                f"info has neither {self.reward_key!r} nor 'vector_reward' "
+                f"(info keys: {sorted(infos[0]) if len(infos) else 'no infos'})."
             )
         return int(vector.size)
 
@@ -386,7 +387,9 @@ class MultiCriticPPO(PPO):
         self._last_alive = alive_from_infos([info or {} for info in _reset_infos(venv)], k)
         self._episode_vector_returns = np.zeros((self.n_envs, k), dtype=np.float64)
 
-    def _setup_learn(self, total_timesteps: int, callback: Any = None, reset_num_timesteps: bool = True, *args: Any, **kwargs: Any):
+    def _setup_learn(
+        self, total_timesteps: int, callback: Any = None, reset_num_timesteps: bool = True, *args: Any, **kwargs: Any
+    ):
         resets = reset_num_timesteps or self._last_obs is None
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, *args, **kwargs)
         if resets or self._last_alive is None:
@@ -428,7 +431,11 @@ class MultiCriticPPO(PPO):
                 if isinstance(self.policy, MultiCriticPolicy):
                     distribution, values = self.policy.evaluate_distribution(obs_tensor)
                     actions = distribution.get_actions()
-                    alive_tensor = None if self._last_alive.all() else th.as_tensor(self._last_alive, dtype=th.float32, device=self.device)
+                    alive_tensor = (
+                        None
+                        if self._last_alive.all()
+                        else th.as_tensor(self._last_alive, dtype=th.float32, device=self.device)
+                    )
                     log_probs = self._log_prob_units(distribution, actions, alive_tensor)
                 else:  # a plain ActorCriticPolicy (critic="single"): its forward(), as SB3's PPO calls it
                     actions, values, log_probs = self.policy(obs_tensor)
@@ -461,9 +468,15 @@ class MultiCriticPPO(PPO):
             arrays = self._step_arrays(env, infos, k)
             if self.critic == "single":
                 step_rewards = np.array(rewards).reshape(-1, 1)
-                vectors = arrays[self.reward_key] if arrays and self.reward_key in arrays else self._optional_reward_vectors(infos)
+                vectors = (
+                    arrays[self.reward_key] if arrays and self.reward_key in arrays else self._optional_reward_vectors(infos)
+                )
             else:
-                vectors = arrays[self.reward_key] if arrays and self.reward_key in arrays else reward_vectors_from_infos(infos, self.reward_key, k)
+                vectors = (
+                    arrays[self.reward_key]
+                    if arrays and self.reward_key in arrays
+                    else reward_vectors_from_infos(infos, self.reward_key, k)
+                )
                 step_rewards = vectors.copy()
             info_alive = arrays["alive"] if arrays and "alive" in arrays else alive_from_infos(infos, k)
             agent_ended = self._last_alive & ~info_alive
@@ -473,7 +486,11 @@ class MultiCriticPPO(PPO):
                 component_dones = dones.reshape(-1, 1) | agent_ended
 
             for idx, done in enumerate(dones):
-                if done and infos[idx].get("terminal_observation") is not None and infos[idx].get("TimeLimit.truncated", False):
+                if (
+                    done
+                    and infos[idx].get("terminal_observation") is not None
+                    and infos[idx].get("TimeLimit.truncated", False)
+                ):
                     terminal_obs = self.policy.obs_to_tensor(infos[idx]["terminal_observation"])[0]
                     with th.no_grad():
                         terminal_value = self.policy.predict_values(terminal_obs)[0]  # type: ignore[arg-type]
@@ -702,7 +719,9 @@ class MultiCriticPPO(PPO):
             mean_critic_losses = np.mean(np.stack(critic_losses), axis=0)
             for i in range(self.n_value_outputs):
                 self.logger.record(f"train/value_loss_{i}", float(mean_critic_losses[i]))
-                self.logger.record(f"train/explained_variance_{i}", explained_variance(buffer_values[:, i], buffer_returns[:, i]))
+                self.logger.record(
+                    f"train/explained_variance_{i}", explained_variance(buffer_values[:, i], buffer_returns[:, i])
+                )
         if hasattr(self.policy, "log_std"):
             self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
 

@@ -42,8 +42,21 @@ def default_config(algo: str) -> Path | None:
 
 #: Keys rl_zoo3 reads itself from a YAML entry (they are not arguments of the algorithm).
 ZOO_KEYS = {
-    "n_envs", "n_timesteps", "policy", "env_kwargs", "normalize", "normalize_kwargs", "env_wrapper", "frame_stack",
-    "callback", "vec_env_wrapper", "monitor_kwargs", "policy_kwargs", "learning_rate", "clip_range", "clip_range_vf",
+    "n_envs",
+    "n_timesteps",
+    "policy",
+    "env_kwargs",
+    "normalize",
+    "normalize_kwargs",
+    "env_wrapper",
+    "frame_stack",
+    "callback",
+    "vec_env_wrapper",
+    "monitor_kwargs",
+    "policy_kwargs",
+    "learning_rate",
+    "clip_range",
+    "clip_range_vf",
     "vectorization_mode",  # ours: "vector_entry_point" trains on the id's batched env (see zoo.manager)
 }
 
@@ -75,12 +88,16 @@ def validate_config(path: str | Path, algo: str) -> dict[str, dict[str, Any]]:
             raise ValueError(f"{path}: env id {env_id!r} is not registered (known ids include {sorted(gym.registry)[:5]} ...)")
         for key, value in (entry or {}).items():
             if key not in parameters and key not in ZOO_KEYS:
-                raise ValueError(f"{path}: {env_id}: unknown key {key!r}; expected an argument of {utils.ALGOS[algo].__name__} "
-                                 f"or one of rl_zoo3's keys {sorted(ZOO_KEYS)}")
+                raise ValueError(
+                    f"{path}: {env_id}: unknown key {key!r}; expected an argument of {utils.ALGOS[algo].__name__} "
+                    f"or one of rl_zoo3's keys {sorted(ZOO_KEYS)}"
+                )
             default = parameters[key].default if key in parameters else None
             expected = _expected_type(default)
             if key not in ZOO_KEYS and expected is not None and not _matches(value, expected):
-                raise ValueError(f"{path}: {env_id}: {key}={value!r} has type {type(value).__name__}, expected {expected.__name__}")
+                raise ValueError(
+                    f"{path}: {env_id}: {key}={value!r} has type {type(value).__name__}, expected {expected.__name__}"
+                )
         _check_callbacks(path, env_id, (entry or {}).get("callback"))
         for key, allowed in (("critic", ("single", "hybrid", "multi")), ("ratio", ("joint", "per_agent", "per_dim"))):
             if key in (entry or {}) and key in parameters and entry[key] not in allowed:
@@ -100,13 +117,17 @@ def _check_callbacks(path: Path, env_id: str, callbacks: Any) -> None:
         try:
             cls = getattr(importlib.import_module(module), attribute)
         except (ImportError, AttributeError, ValueError):
-            raise ValueError(f"{path}: {env_id}: callback {name!r} is not an importable class path "
-                             f"(expected e.g. sb3_multicritic.common.callbacks.BehaviorCloningCallback)") from None
+            raise ValueError(
+                f"{path}: {env_id}: callback {name!r} is not an importable class path "
+                f"(expected e.g. sb3_multicritic.common.callbacks.BehaviorCloningCallback)"
+            ) from None
         parameters = inspect.signature(cls.__init__).parameters
         for key in kwargs or {}:
             if key not in parameters:
-                raise ValueError(f"{path}: {env_id}: callback {name}: unknown argument {key!r}; expected one of "
-                                 f"{sorted(parameters.keys() - {'self', 'args', 'kwargs'})}")
+                raise ValueError(
+                    f"{path}: {env_id}: callback {name}: unknown argument {key!r}; expected one of "
+                    f"{sorted(parameters.keys() - {'self', 'args', 'kwargs'})}"
+                )
 
 
 def _expected_type(default: Any) -> type | None:

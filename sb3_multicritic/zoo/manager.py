@@ -19,15 +19,20 @@ class ExperimentManager(exp_manager.ExperimentManager):
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
         self.vectorization_mode = hyperparams.pop("vectorization_mode", "sync")
         if self.vectorization_mode not in VECTORIZATION_MODES:
-            raise ValueError(f"{self.env_name.gym_id}: vectorization_mode={self.vectorization_mode!r}, expected one of {VECTORIZATION_MODES}")
+            raise ValueError(
+                f"{self.env_name.gym_id}: vectorization_mode={self.vectorization_mode!r}, "
+                f"expected one of {VECTORIZATION_MODES}"
+            )
         return super()._preprocess_hyperparams(hyperparams)
 
     def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
         if eval_env or self.vectorization_mode == "sync":
             return super().create_envs(n_envs, eval_env, no_log)
         if self.env_wrapper is not None or self.frame_stack is not None:
-            raise ValueError(f"{self.env_name.gym_id}: vectorization_mode='vector_entry_point' takes no env_wrapper or "
-                             "frame_stack (they wrap single envs); use vec_env_wrapper")
+            raise ValueError(
+                f"{self.env_name.gym_id}: vectorization_mode='vector_entry_point' takes no env_wrapper or "
+                "frame_stack (they wrap single envs); use vec_env_wrapper"
+            )
         env = make_vec_env_from_id(self.env_name.gym_id, n_envs, self.seed, self.env_kwargs, self.vectorization_mode)
         if self.vec_env_wrapper is not None:
             env = self.vec_env_wrapper(env)

@@ -23,4 +23,6 @@ stable_baselines3.ppo.PPO = PPO
 
 def pytest_report_header(config) -> str:
     """A line in the report's header that shows the substitution happened."""
-    return f"sb3_ppo_plugin: stable_baselines3.PPO is {stable_baselines3.PPO.__module__}.PPO, a MultiCriticPPO(critic='single')"
+    return (
+        f"sb3_ppo_plugin: stable_baselines3.PPO is {stable_baselines3.PPO.__module__}.PPO, a MultiCriticPPO(critic='single')"
+    )
