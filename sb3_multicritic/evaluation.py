@@ -89,6 +89,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=500_000)
     add_debug_flag(parser)
     args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be a positive integer, got {args.episodes}")
     model = load_model(args.model)
     env_kwargs = parse_key_values(args.env_kwargs)
     env = gym.make(args.env, **env_kwargs).unwrapped

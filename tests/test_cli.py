@@ -7,6 +7,7 @@ from sb3_multicritic.common.cli import run_command
 from sb3_multicritic.evaluation import main as evaluation_main
 from sb3_multicritic.experiments.__main__ import main as experiments_main
 from sb3_multicritic.replay import main as replay_main
+from sb3_multicritic.zoo.__main__ import main as zoo_main
 
 NAV = "quad_envs/MultiQuadNav-v0"
 
@@ -26,10 +27,15 @@ def cases(tmp_path):
             "No complete run",
         ),
         (train_main, ["--timesteps", "64", "--output", str(a_file)], "File exists"),  # an output that is a file
+        (
+            zoo_main,
+            ["train", "--algo", "mcppo", "--env", NAV, "--env-kwargs", "n_drone:3", "-n", "64", "-f", str(tmp_path)],
+            "unexpected keyword argument 'n_drone'",
+        ),
     ]
 
 
-@pytest.mark.parametrize("case", range(5))
+@pytest.mark.parametrize("case", range(6))
 def test_an_expected_error_is_one_line_and_the_traceback_needs_debug(tmp_path, capsys, case):
     main, arguments, message = cases(tmp_path)[case]
     with pytest.raises(SystemExit) as exit_info:
@@ -48,3 +54,9 @@ def test_ctrl_c_is_one_line_with_exit_code_130(capsys):
     with pytest.raises(SystemExit) as exit_info:
         run_command(interrupted, [])
     assert exit_info.value.code == 130 and capsys.readouterr().err.count("\n") == 1
+
+
+def test_evaluation_refuses_no_episodes(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        evaluation_main([str(tmp_path / "model.zip"), "--env", NAV, "--episodes", "0"])
+    assert exit_info.value.code == 2 and "--episodes must be a positive integer, got 0" in capsys.readouterr().err

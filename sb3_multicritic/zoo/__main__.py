@@ -6,6 +6,7 @@ given; ``enjoy`` replays a trained model from the log folder (``--folder``, defa
 
 import sys
 
+from sb3_multicritic.common.cli import run_command
 from sb3_multicritic.common.runtime import keep_freed_memory
 from sb3_multicritic.zoo import default_config, register, validate_config
 
@@ -47,4 +48,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_command(main)
