@@ -16,25 +16,25 @@ from sb3_multicritic.experiments.grid import RunLock, run_one
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 
-RUNNER = """
+#: The grid of these tests (4 runs), for ``grid(**GRID, timesteps=...)`` here and in the runner's process.
+GRID = dict(
+    env_id="quad_envs/MultiQuadNav-v0",
+    n_drones=[2],
+    critics=["single", "multi"],
+    seeds=2,
+    hyperparams=dict(n_envs=2, n_steps=64, batch_size=64, n_epochs=2),
+    eval_episodes=1,
+)
+RUNNER = f"""
 import sys
 from sb3_multicritic.experiments import grid, run_grid
-specs = grid("quad_envs/MultiQuadNav-v0", [2], ["single", "multi"], seeds=2, timesteps=int(sys.argv[2]),
-             hyperparams=dict(n_envs=2, n_steps=64, batch_size=64, n_epochs=2), eval_episodes=1)
+specs = grid(**{GRID!r}, timesteps=int(sys.argv[2]))
 print(" ".join(r["status"] for r in run_grid(specs, sys.argv[1], workers=2)), flush=True)
 """
 
 
 def specs(timesteps: int):
-    return grid(
-        "quad_envs/MultiQuadNav-v0",
-        [2],
-        ["single", "multi"],
-        seeds=2,
-        timesteps=timesteps,
-        hyperparams=dict(n_envs=2, n_steps=64, batch_size=64, n_epochs=2),
-        eval_episodes=1,
-    )
+    return grid(**GRID, timesteps=timesteps)
 
 
 def start_runner(root: Path, timesteps: int) -> subprocess.Popen:

@@ -112,7 +112,7 @@ class GymnasiumVecEnv(VecEnv):
         options = self._options[0] if self._options[0] else None
         obs, infos = self.vector_env.reset(seed=seeds, options=options)
         self.reset_infos = self._split_infos(infos)
-        self.reset_arrays = self._agent_arrays(infos)
+        self.reset_arrays = {key: value.copy() for key, value in self._agent_arrays(infos).items()}  # updated in place
         self.step_infos, self.step_arrays = None, {}
         self._reset_seeds()
         self._reset_options()
@@ -136,11 +136,11 @@ class GymnasiumVecEnv(VecEnv):
             for i in ended:
                 self.reset_infos[i], per_env[i] = per_env[i], final[i]
             final_arrays = self._agent_arrays(final_info)
-            for key, value in arrays.items():
-                row_of = self.reset_arrays.get(key)
-                if row_of is None or row_of.shape != value.shape:
-                    row_of = self.reset_arrays[key] = value.copy()
-                row_of[ended] = value[ended]
+            for key, value in list(arrays.items()):
+                reset_rows = self.reset_arrays.get(key)
+                if reset_rows is None or reset_rows.shape != value.shape:
+                    reset_rows = self.reset_arrays[key] = value.copy()
+                reset_rows[ended] = value[ended]
                 if key in final_arrays:
                     arrays[key] = np.where(dones[:, None], final_arrays[key], value)
                 else:

@@ -16,7 +16,6 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import explained_variance, obs_as_tensor
 from stable_baselines3.common.vec_env import (
     VecEnv,
-    VecEnvWrapper,
     VecNormalize,
     unwrap_vec_wrapper,
 )
@@ -380,9 +379,7 @@ class MultiCriticPPO(PPO):
 
     def _reset_episode_state(self) -> None:
         """Alive masks and vector returns of the episodes that the env's last reset started."""
-        venv = self.env
-        while isinstance(venv, VecEnvWrapper):
-            venv = venv.venv
+        venv = self.env.unwrapped
         k = int(self.n_critics)  # type: ignore[arg-type]
         self._last_alive = alive_from_infos([info or {} for info in _reset_infos(venv)], k)
         self._episode_vector_returns = np.zeros((self.n_envs, k), dtype=np.float64)
@@ -529,18 +526,16 @@ class MultiCriticPPO(PPO):
         wrapper replaced the infos; only arrays of the expected shape (n_envs, k) with finite values are taken
         (the per-env path explains anything else). None: read the infos.
         """
-        venv = env
-        while isinstance(venv, VecEnvWrapper):
-            venv = venv.venv
+        venv = env.unwrapped
         if getattr(venv, "step_infos", None) is not infos:
             return None
         arrays = {}
         vectors = venv.step_arrays.get(self.reward_key)
         if vectors is not None and vectors.shape == (env.num_envs, k) and np.isfinite(vectors).all():
-            arrays[self.reward_key] = vectors.astype(np.float32)
+            arrays[self.reward_key] = vectors.astype(np.float32, copy=False)
         alive = venv.step_arrays.get("alive")
         if alive is not None and alive.shape == (env.num_envs, k):
-            arrays["alive"] = alive.astype(bool)
+            arrays["alive"] = alive.astype(bool, copy=False)
         return arrays
 
     def _optional_reward_vectors(self, infos: list[dict[str, Any]]) -> np.ndarray | None:
@@ -553,9 +548,7 @@ class MultiCriticPPO(PPO):
         """The alive mask of the next observation: the reset info's for envs that just reset."""
         if not dones.any():
             return info_alive
-        venv = env
-        while isinstance(venv, VecEnvWrapper):
-            venv = venv.venv
+        venv = env.unwrapped
         next_alive = info_alive.copy()
         reset_alive = getattr(venv, "reset_arrays", {}).get("alive")
         if reset_alive is not None and reset_alive.shape == info_alive.shape:
