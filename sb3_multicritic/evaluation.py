@@ -14,6 +14,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_multicritic.common.cli import add_debug_flag, run_command
 from sb3_multicritic.common.metrics import similarity
+from sb3_multicritic.common.vec_env import make_env
 
 
 def evaluate(model: BaseAlgorithm, env: gym.Env, episodes: int, seed: int = 0, deterministic: bool = True) -> dict[str, Any]:
@@ -91,9 +92,9 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be a positive integer, got {args.episodes}")
-    model = load_model(args.model)
     env_kwargs = parse_key_values(args.env_kwargs)
-    env = gym.make(args.env, **env_kwargs).unwrapped
+    env = make_env(args.env, env_kwargs).unwrapped
+    model = load_model(args.model)
     require_matching_spaces(model, env, args.model, args.env, env_kwargs)
     result = evaluate(model, env, args.episodes, seed=args.seed)
     table = Table(title=f"{args.model} on {args.env}, {args.episodes} episodes, deterministic")

@@ -13,6 +13,7 @@ from rich.progress import track
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_multicritic.common.cli import add_debug_flag, run_command
+from sb3_multicritic.common.vec_env import make_env
 
 
 def replay(
@@ -99,8 +100,8 @@ def main(argv: list[str] | None = None) -> None:
     add_debug_flag(parser)
     args = parser.parse_args(argv)
     args.env_kwargs = parse_key_values(args.env_kwargs)
+    env = make_env(args.env, args.env_kwargs, render_mode="rgb_array" if args.gif else None)
     model = load_model(args.model)
-    env = gym.make(args.env, render_mode="rgb_array" if args.gif else None, **args.env_kwargs)
     require_matching_spaces(model, env, args.model, args.env, args.env_kwargs)
     result = replay(model, env, gif=args.gif, png=args.png, seed=args.seed, progress=True)
     Console().print(

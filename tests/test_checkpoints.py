@@ -1,7 +1,11 @@
 """Atomic checkpoints and resuming an interrupted training."""
 
+import os
+import signal
+
 import numpy as np
 import pytest
+import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
@@ -9,6 +13,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
 from sb3_multicritic.common.checkpoints import (
     AtomicCheckpointCallback,
+    TrainingInterrupted,
     save_atomically,
     train_with_checkpoints,
     vecnormalize_path,
@@ -27,6 +32,21 @@ class Interrupt(BaseCallback):
     def _on_step(self) -> bool:
         if self.num_timesteps >= self.at:
             raise KeyboardInterrupt
+        return True
+
+
+class CtrlC(BaseCallback):
+    """Sends this process SIGINT ``times`` times in a row once ``at`` steps are reached (a user pressing Ctrl-C)."""
+
+    def __init__(self, at: int, times: int = 1):
+        super().__init__()
+        self.at, self.times = at, times
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.at:
+            for _ in range(self.times):
+                os.kill(os.getpid(), signal.SIGINT)
+            self.times = 0
         return True
 
 
@@ -51,6 +71,32 @@ def test_interrupted_training_resumes_to_the_same_step_count(tmp_path):
     resumed = train_with_checkpoints(MultiCriticPPO, _env(), total, tmp_path / "b", 256, model_kwargs=MODEL_KWARGS)
     assert resumed.num_timesteps == uninterrupted.num_timesteps == total
     assert sorted(p.name for p in (tmp_path / "b").iterdir()) == ["checkpoint.zip", "checkpoint_vecnormalize.pkl"]
+
+
+def test_ctrl_c_saves_the_last_update_as_a_checkpoint_that_resumes(tmp_path):
+    """Ctrl-C at step 600 (in the rollout from 512): the checkpoint is the model of 512 steps; resumed, it ends at 1024."""
+    total, rollout = 1024, 128
+    with pytest.raises(TrainingInterrupted, match="checkpoint at 512 steps saved to") as interrupted:
+        train_with_checkpoints(
+            MultiCriticPPO, _env(), total, tmp_path / "b", 10_000, model_kwargs=MODEL_KWARGS, callback=CtrlC(600)
+        )
+    assert interrupted.value.num_timesteps == 512 and interrupted.value.path == tmp_path / "b" / "checkpoint.zip"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # Python's own handler is back
+    checkpoint = MultiCriticPPO.load(tmp_path / "b" / "checkpoint.zip")
+    up_to_then = train_with_checkpoints(MultiCriticPPO, _env(), 512, tmp_path / "a", 10_000, model_kwargs=MODEL_KWARGS)
+    assert checkpoint.num_timesteps == 512 and checkpoint._n_updates == up_to_then._n_updates == 512 // rollout
+    for name, value in up_to_then.policy.state_dict().items():
+        assert th.equal(checkpoint.policy.state_dict()[name], value), name
+    resumed = train_with_checkpoints(MultiCriticPPO, _env(), total, tmp_path / "b", 10_000, model_kwargs=MODEL_KWARGS)
+    assert resumed.num_timesteps == total
+
+
+def test_a_second_ctrl_c_quits_at_once(tmp_path):
+    with pytest.raises(KeyboardInterrupt) as interrupted:
+        train_with_checkpoints(
+            MultiCriticPPO, _env(), 1024, tmp_path, 10_000, model_kwargs=MODEL_KWARGS, callback=CtrlC(300, times=2)
+        )
+    assert type(interrupted.value) is KeyboardInterrupt and not (tmp_path / "checkpoint.zip").exists()
 
 
 def test_resume_restores_vec_normalize_statistics(tmp_path):

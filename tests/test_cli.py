@@ -30,12 +30,18 @@ def cases(tmp_path):
         (
             zoo_main,
             ["train", "--algo", "mcppo", "--env", NAV, "--env-kwargs", "n_drone:3", "-n", "64", "-f", str(tmp_path)],
-            "unexpected keyword argument 'n_drone'",
+            "takes no argument 'n_drone'",
         ),
+        (
+            evaluation_main,
+            [str(tmp_path / "missing.zip"), "--env", NAV, "--env-kwargs", "n_drone:3"],
+            "quad_envs/MultiQuadNav-v0 takes no argument 'n_drone'",  # the env is checked before the model is read
+        ),
+        (replay_main, [str(tmp_path / "missing.zip"), "--env", NAV, "--env-kwargs", "wind:storm"], "wind"),
     ]
 
 
-@pytest.mark.parametrize("case", range(6))
+@pytest.mark.parametrize("case", range(8))
 def test_an_expected_error_is_one_line_and_the_traceback_needs_debug(tmp_path, capsys, case):
     main, arguments, message = cases(tmp_path)[case]
     with pytest.raises(SystemExit) as exit_info:

@@ -101,14 +101,30 @@ def test_a_killed_grid_run_again_finishes_only_what_was_missing(tmp_path, monkey
 
 
 def test_a_failed_run_is_reported_and_the_others_go_on(tmp_path):
-    specs = [RunSpec("NoSuchEnv-v0", 2, "multi", 0, 256, HYPERPARAMS, 1), *tiny_grid(256)[:1]]
+    broken = {**HYPERPARAMS, "n_stepz": 64}  # MultiCriticPPO refuses it when the run builds its model
+    specs = [RunSpec("quad_envs/MultiQuadNav-v0", 2, "multi", 0, 256, broken, 1), *tiny_grid(256)[:1]]
     results = run_grid(specs, tmp_path, workers=1)
-    assert results[0]["status"] == "failed" and "NoSuchEnv" in (tmp_path / specs[0].name / "error.txt").read_text()
+    assert results[0]["status"] == "failed" and "n_stepz" in (tmp_path / specs[0].name / "error.txt").read_text()
     assert results[1]["status"] == "done"
     report = write_report(tmp_path, tmp_path / "report").read_text()
     runs_left_out = report.split("## Runs not in the tables")[1].split("## Tables")[0]
-    assert f"- `{specs[0].name}`: failed: " in runs_left_out and "NoSuchEnv" in runs_left_out
+    assert f"- `{specs[0].name}`: failed: " in runs_left_out and "n_stepz" in runs_left_out
     assert specs[1].name not in runs_left_out
+
+
+@pytest.mark.parametrize(
+    "env_id, env_kwargs, message",
+    [
+        ("NoSuchEnv-v0", {}, "NoSuchEnv"),
+        ("quad_envs/MultiQuadNav-v0", {"n_agent": 3}, "quad_envs/MultiQuadNav-v0 takes no argument 'n_agent'"),
+        ("quad_envs/MultiQuadNav-v0", {"safety_radius": 5.0}, "safety_radius"),  # no room for the drones
+    ],
+)
+def test_a_grid_whose_env_cannot_be_built_stops_before_any_run(tmp_path, env_id, env_kwargs, message):
+    specs = [*tiny_grid(256)[:1], RunSpec(env_id, 2, "multi", 0, 256, HYPERPARAMS, 1, env_kwargs)]
+    with pytest.raises(Exception, match=message):
+        run_grid(specs, tmp_path / "root", workers=1)
+    assert not (tmp_path / "root").exists()
 
 
 def test_the_env_arguments_and_callbacks_of_a_grid_reach_its_runs_and_its_report(tmp_path):

@@ -1,5 +1,10 @@
 """The README's first command: ``python -m sb3_multicritic`` trains, saves, and replays to a GIF and a plot."""
 
+import signal
+import subprocess
+import sys
+import time
+
 import imageio.v2 as imageio
 import matplotlib.image
 import numpy as np
@@ -52,3 +57,38 @@ def test_main_refuses_counts_below_one_before_any_work(tmp_path, capsys, flag, v
     assert exit_info.value.code == 2
     assert f"{flag} must be a positive integer, got {value}" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()  # nothing written
+
+
+def test_ctrl_c_during_training_saves_a_checkpoint_and_prints_the_resume_command(tmp_path):
+    """A real Ctrl-C (SIGINT to the process) once PPO has logged an update: exit 130 and one line naming the way back."""
+    arguments = [
+        "--timesteps",
+        "200000",
+        "--n-envs",
+        "2",
+        "--n-drones",
+        "2",
+        "--expert-steps",
+        "64",
+        "--output",
+        str(tmp_path),
+    ]
+    process = subprocess.Popen(
+        [sys.executable, "-m", "sb3_multicritic", *arguments], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        deadline = time.monotonic() + 120
+        progress = tmp_path / "logs" / "attempt_0" / "progress.csv"
+        while not (progress.exists() and progress.stat().st_size > 0) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=120)
+    finally:
+        process.kill()
+    assert process.returncode == 130, err
+    told = [line for line in err.splitlines() if line.strip() and not line.startswith(("pybullet build time", "Ctrl-C"))]
+    assert len(told) == 1 and told[0].startswith("interrupted: checkpoint at ")
+    assert told[0].endswith("resume with: python -m sb3_multicritic " + " ".join(arguments))
+    checkpoint = MultiCriticPPO.load(tmp_path / "checkpoint.zip")
+    assert 0 < checkpoint.num_timesteps < 200_000 and checkpoint.num_timesteps % (512 * 2) == 0  # a rollout's start
+    assert not (tmp_path / "model.zip").exists() and not (tmp_path / "model.json").exists()

@@ -57,7 +57,8 @@ class BehaviorCloningCallback(BaseCallback):
     covers the states a clone drifts to (DART, Laskey et al., 2017), and labelled with the noiseless action; then
     ``n_epochs`` of Adam on the mean squared error between the policy's deterministic action and the label. The
     value functions are not trained. The expert's steps are logged as ``pretrain/expert_steps``, not counted in
-    ``num_timesteps``. A model that was updated already (resumed from a checkpoint, loaded) is not cloned again.
+    ``num_timesteps``. A model that was cloned or updated already (resumed from a checkpoint, loaded) is not cloned
+    again.
 
     :param expert_method: name of the env method that returns the expert's action
     :param expert_steps: expert transitions to collect, all envs together
@@ -111,7 +112,7 @@ class BehaviorCloningCallback(BaseCallback):
         # A model resumed from a checkpoint carries the end of its warm-up (saved with it): the actor stays frozen
         # for exactly the steps it would have been in the uninterrupted training.
         self.cloned_steps, self._warmup_until = 0, int(getattr(self.model, "value_warmup_until", -1))
-        if self.model._n_updates > 0:
+        if self.model._n_updates > 0 or self._warmup_until >= 0:  # updated, or cloned before its first update
             return
         if self.log_std is not None and not isinstance(getattr(self.model.policy, "log_std", None), th.nn.Parameter):
             raise ValueError(

@@ -1,6 +1,11 @@
 """Atomic checkpoints during training, and resuming an interrupted training from the last one."""
 
 import os
+import signal
+import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +58,14 @@ def vecnormalize_path(model_path: str | Path) -> Path:
     return model_path.with_name(f"{model_path.with_suffix('').name}_vecnormalize.pkl")
 
 
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a training after saving its checkpoint ``path`` (at ``num_timesteps``), which resumes it."""
+
+    def __init__(self, path: str | Path, num_timesteps: int):
+        super().__init__(f"interrupted: checkpoint at {num_timesteps:,} steps saved to {path}")
+        self.path, self.num_timesteps = Path(path), num_timesteps
+
+
 class AtomicCheckpointCallback(BaseCallback):
     """
     Saves the model (and VecNormalize statistics) atomically to ``<folder>/<name>.zip`` every ``save_freq`` steps
@@ -60,6 +73,9 @@ class AtomicCheckpointCallback(BaseCallback):
 
     Checkpoints are taken between a policy update and the next rollout, so a training resumed from one
     (:func:`train_with_checkpoints`) redoes no update and ends at the same step count as an uninterrupted one.
+    Setting ``stop_requested`` (Ctrl-C does, in :func:`train_with_checkpoints`) ends the training at the next env
+    step with a checkpoint of the last update: the rollout in progress is dropped, the step count set back to its
+    start (``interrupted`` then reads True).
 
     :param folder: where the checkpoint goes
     :param save_freq: steps (all envs together) between checkpoints
@@ -72,16 +88,21 @@ class AtomicCheckpointCallback(BaseCallback):
             raise ValueError(f"save_freq must be a positive number of steps, got {save_freq!r}")
         self.path = Path(folder) / f"{name}.zip"
         self.save_freq = save_freq
-        self._saved_at = 0
+        self.stop_requested = self.interrupted = False
+        self._saved_at = self._rollout_start = 0
 
     def _on_training_start(self) -> None:
-        self._saved_at = self.model.num_timesteps
+        self._saved_at = self._rollout_start = self.model.num_timesteps
 
     def _on_rollout_start(self) -> None:
         if self.model.num_timesteps - self._saved_at >= self.save_freq:
             self._save()
+        self._rollout_start = self.model.num_timesteps
 
     def _on_step(self) -> bool:
+        if self.stop_requested:
+            self.model.num_timesteps, self.interrupted = self._rollout_start, True
+            return False
         return True
 
     def _on_training_end(self) -> None:
@@ -117,23 +138,53 @@ def train_with_checkpoints(
     :param callback: more callbacks
     :param logger: an SB3 logger for the model (e.g. ``configure(folder, ["csv"])``)
     :return: the trained model
+    :raises TrainingInterrupted: after Ctrl-C (:func:`stop_on_ctrl_c`), with the checkpoint that resumes it
     """
     checkpoint = AtomicCheckpointCallback(folder, save_freq)
     callbacks = CallbackList([checkpoint] + ([callback] if callback is not None else []))
     if not checkpoint.path.exists():
-        model = algo_class(env=env, **(model_kwargs or {}))
-        if logger is not None:
-            model.set_logger(logger)
-        return model.learn(total_timesteps, callback=callbacks, **learn_kwargs)
-    stats = vecnormalize_path(checkpoint.path)
-    if isinstance(env, VecNormalize) and stats.exists():
-        loaded = VecNormalize.load(str(stats), env.venv)
-        env.obs_rms, env.ret_rms = loaded.obs_rms, loaded.ret_rms
-    model = algo_class.load(checkpoint.path, env=env)
+        model, remaining = algo_class(env=env, **(model_kwargs or {})), total_timesteps
+    else:
+        stats = vecnormalize_path(checkpoint.path)
+        if isinstance(env, VecNormalize) and stats.exists():
+            loaded = VecNormalize.load(str(stats), env.venv)
+            env.obs_rms, env.ret_rms = loaded.obs_rms, loaded.ret_rms
+        model = algo_class.load(checkpoint.path, env=env)
+        remaining, learn_kwargs = max(0, total_timesteps - model.num_timesteps), {**learn_kwargs, "reset_num_timesteps": False}
     if logger is not None:
         model.set_logger(logger)
-    remaining = max(0, total_timesteps - model.num_timesteps)
-    return model.learn(remaining, callback=callbacks, reset_num_timesteps=False, **learn_kwargs)
+    with stop_on_ctrl_c(checkpoint):
+        model.learn(remaining, callback=callbacks, **learn_kwargs)
+    if checkpoint.interrupted:
+        raise TrainingInterrupted(checkpoint.path, model.num_timesteps)
+    return model
+
+
+@contextmanager
+def stop_on_ctrl_c(checkpoint: AtomicCheckpointCallback) -> Iterator[None]:
+    """
+    While in the block, the first Ctrl-C sets ``checkpoint.stop_requested`` (the training stops at its next env step
+    with a checkpoint); a second one raises KeyboardInterrupt at once. Nothing changes outside the main thread or
+    where SIGINT is not Python's default handler (e.g. ignored by a grid worker).
+    """
+    if (
+        threading.current_thread() is not threading.main_thread()
+        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    ):
+        yield
+        return
+
+    def request_stop(signum: int, frame: Any) -> None:
+        if checkpoint.stop_requested:
+            raise KeyboardInterrupt
+        checkpoint.stop_requested = True
+        print("\nCtrl-C: saving a checkpoint at the next env step (Ctrl-C again quits without it)", file=sys.stderr)
+
+    signal.signal(signal.SIGINT, request_stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def attempt_logger(folder: str | Path, formats: tuple[str, ...] = ("csv",)) -> Logger:

@@ -1,8 +1,10 @@
 """What our command lines share: an expected failure is one line naming it, the traceback is behind ``--debug``."""
 
+import shlex
 import sys
 import zipfile
 from collections.abc import Callable
+from pathlib import Path
 
 import gymnasium as gym
 
@@ -28,10 +30,11 @@ def run_command(main: Callable[[list[str]], None], argv: list[str] | None = None
         argv.remove(DEBUG_FLAG)
     try:
         main(argv)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as interrupt:
         if debug:
             raise
-        print("interrupted (what was saved is kept; the same command again resumes where it can)", file=sys.stderr)
+        told = str(interrupt) or "interrupted (what was saved is kept)"
+        print(f"{told}; resume with: {command_line(argv)}", file=sys.stderr)
         raise SystemExit(130) from None
     except EXPECTED_ERRORS as error:
         if debug:
@@ -39,3 +42,10 @@ def run_command(main: Callable[[list[str]], None], argv: list[str] | None = None
         message = " ".join(str(error).split()) or type(error).__name__
         print(f"error: {message} ({type(error).__name__}; {DEBUG_FLAG} shows the traceback)", file=sys.stderr)
         raise SystemExit(1) from None
+
+
+def command_line(argv: list[str]) -> str:
+    """The command line that ran this process with the arguments ``argv``: ``python -m <package> ...`` or the script."""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    program = f"python -m {spec.name.removesuffix('.__main__')}" if spec is not None else Path(sys.argv[0]).name
+    return " ".join([program, *map(shlex.quote, argv)])

@@ -1,7 +1,11 @@
 """Any Gymnasium ``VectorEnv`` as an SB3 ``VecEnv`` (SB3 has no such adapter)."""
 
+import importlib
+import inspect
+import re
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 import gymnasium as gym
@@ -245,14 +249,90 @@ def make_vec_env_from_id(
     if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
     if vectorization_mode == "sync":
-        return make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
+        with naming_env_kwargs(env_id, env_kwargs):
+            return make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
     if gym.spec(env_id).vector_entry_point is None:
         raise ValueError(
             f"vectorization_mode='vector_entry_point': {env_id} has no vector entry point (no batched env); "
             "use vectorization_mode='sync'"
         )
-    venv = GymnasiumVecEnv(
-        gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **(env_kwargs or {}))
-    )
+    with naming_env_kwargs(env_id, env_kwargs):
+        vector_env = gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **(env_kwargs or {}))
+    venv = GymnasiumVecEnv(vector_env)
     venv.seed(seed)
     return venv
+
+
+def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, **make_kwargs: Any) -> gym.Env:
+    """
+    ``gymnasium.make(env_id, **make_kwargs, **env_kwargs)``; an argument the env does not take raises a TypeError
+    naming it and the env's arguments (:func:`env_arguments`).
+    """
+    _register_namespace(env_id)
+    with naming_env_kwargs(env_id, env_kwargs):
+        return gym.make(env_id, **make_kwargs, **(env_kwargs or {}))
+
+
+def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any] | None = None) -> None:
+    """
+    Build the env ``env_id`` with ``env_kwargs``, reset it once and close it, so that an unknown id, an argument it
+    does not take or an impossible setting raises before any work (:func:`make_env`).
+    """
+    env = make_env(env_id, env_kwargs)
+    try:
+        env.reset(seed=0)
+    finally:
+        env.close()
+
+
+def env_arguments(env_id: str) -> list[str]:
+    """
+    The keyword arguments the env ``env_id`` takes: those of its entry point's signature and, where that passes
+    ``**kwargs`` on to a ``task_class`` (the quad_envs fleets), the task's (empty when the entry point is not a class).
+    """
+    _register_namespace(env_id)
+    entry_point = gym.spec(env_id).entry_point
+    if isinstance(entry_point, str):
+        module, _, name = entry_point.partition(":")
+        entry_point = getattr(__import__(module, fromlist=[name]), name)
+    names: list[str] = []
+    classes = [(entry_point, False)] if inspect.isclass(entry_point) else []
+    if getattr(entry_point, "task_class", None) is not None:
+        classes.append((entry_point.task_class, True))  # its arguments without default (n_envs, physics) are the env's
+    for cls, settings_only in classes:
+        for base in cls.__mro__:
+            if "__init__" not in vars(base) or base in (object, gym.Env):
+                continue
+            for parameter in list(inspect.signature(base.__init__).parameters.values())[1:]:
+                keyword = parameter.kind in (parameter.POSITIONAL_OR_KEYWORD, parameter.KEYWORD_ONLY)
+                if keyword and parameter.name not in names and not (settings_only and parameter.default is parameter.empty):
+                    names.append(parameter.name)
+    return names
+
+
+def _register_namespace(env_id: str) -> None:
+    """Import the package named by the namespace of ``env_id`` (``quad_envs/...``) if nothing registered it yet."""
+    namespace = env_id.split("/")[0] if "/" in env_id else None
+    if namespace is not None and all(spec.namespace != namespace for spec in gym.registry.values()):
+        try:
+            importlib.import_module(namespace)
+        except ImportError:
+            pass  # gym.make names the missing namespace
+
+
+@contextmanager
+def naming_env_kwargs(env_id: str, env_kwargs: dict[str, Any] | None) -> Iterator[None]:
+    """Re-raise Python's "got an unexpected keyword argument" from an env's constructor with the env's arguments."""
+    try:
+        yield
+    except TypeError as error:
+        unexpected = re.search(r"unexpected keyword argument '(\w+)'", str(error))
+        if unexpected is None:
+            raise
+        try:
+            accepted = ", ".join(env_arguments(env_id)) or "none found"
+        except (ValueError, TypeError, AttributeError, ImportError):
+            accepted = "see its docstring"
+        raise TypeError(
+            f"{env_id} takes no argument {unexpected.group(1)!r} (env kwargs {env_kwargs}); its arguments: {accepted}"
+        ) from error

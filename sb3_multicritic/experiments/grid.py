@@ -317,7 +317,6 @@ def _run_in_worker_processes(specs: list[RunSpec], root: Path, workers: int) -> 
 
 
 def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
-    import gymnasium as gym
     from stable_baselines3.common.callbacks import CallbackList
 
     import quad_envs  # noqa: F401  (registers the env ids in worker processes)
@@ -329,7 +328,7 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
         train_with_checkpoints,
     )
     from sb3_multicritic.common.runtime import configure_cpu_training
-    from sb3_multicritic.common.vec_env import make_vec_env_from_id
+    from sb3_multicritic.common.vec_env import make_env, make_vec_env_from_id
     from sb3_multicritic.evaluation import evaluate
 
     configure_cpu_training()
@@ -357,7 +356,7 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     save_atomically(model, folder / "model.zip")
     env.close()
 
-    eval_env = gym.make(spec.env_id, **env_kwargs).unwrapped
+    eval_env = make_env(spec.env_id, env_kwargs).unwrapped
     metrics = evaluate(model, eval_env, spec.eval_episodes, seed=1_000_000 + 1000 * spec.seed)
     eval_env.close()
     rollout = model.n_steps * model.n_envs
@@ -401,7 +400,12 @@ def run_grid(
     :param workers: parallel runs (default: the number of cores)
     :param ray_address: an existing Ray cluster (default: start a local instance)
     :return: one status per spec, in order
+    :raises TypeError, ValueError: before any run, when an env of the grid cannot be built with its kwargs
     """
+    from sb3_multicritic.common.vec_env import check_env_kwargs
+
+    for spec in {(spec.env_id, repr(spec.env_kwargs), spec.n_drones): spec for spec in specs}.values():
+        check_env_kwargs(spec.env_id, {**spec.env_kwargs, "n_drones": spec.n_drones})
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     workers = workers or os.cpu_count() or 1

@@ -8,7 +8,7 @@ from typing import Any
 from rl_zoo3 import exp_manager
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_multicritic.common.vec_env import VECTORIZATION_MODES, make_vec_env_from_id
+from sb3_multicritic.common.vec_env import VECTORIZATION_MODES, make_vec_env_from_id, naming_env_kwargs
 
 
 class ExperimentManager(exp_manager.ExperimentManager):
@@ -27,7 +27,8 @@ class ExperimentManager(exp_manager.ExperimentManager):
 
     def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
         if eval_env or self.vectorization_mode == "sync":
-            return super().create_envs(n_envs, eval_env, no_log)
+            with naming_env_kwargs(self.env_name.gym_id, self.eval_env_kwargs if eval_env else self.env_kwargs):
+                return super().create_envs(n_envs, eval_env, no_log)
         if self.env_wrapper is not None or self.frame_stack is not None:
             raise ValueError(
                 f"{self.env_name.gym_id}: vectorization_mode='vector_entry_point' takes no env_wrapper or "
