@@ -1,5 +1,6 @@
 """The README's first command: ``python -m sb3_multicritic`` trains, saves, and replays to a GIF and a plot."""
 
+import os
 import signal
 import subprocess
 import sys
@@ -9,6 +10,7 @@ import imageio.v2 as imageio
 import matplotlib.image
 import numpy as np
 import pytest
+import torch as th
 
 from sb3_multicritic import MultiCriticPPO
 from sb3_multicritic.__main__ import main
@@ -92,3 +94,58 @@ def test_ctrl_c_during_training_saves_a_checkpoint_and_prints_the_resume_command
     checkpoint = MultiCriticPPO.load(tmp_path / "checkpoint.zip")
     assert 0 < checkpoint.num_timesteps < 200_000 and checkpoint.num_timesteps % (512 * 2) == 0  # a rollout's start
     assert not (tmp_path / "model.zip").exists() and not (tmp_path / "model.json").exists()
+
+
+KILL_ARGUMENTS = ["--timesteps", "6144", "--n-envs", "2", "--n-drones", "2", "--expert-steps", "2048"]
+
+
+def _run_main(output, kill_when=None):
+    """``python -m sb3_multicritic`` into ``output``; with ``kill_when(output, printed)``, SIGKILLed once that holds."""
+    environment = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    command = [sys.executable, "-m", "sb3_multicritic", *KILL_ARGUMENTS, "--output", str(output)]
+    log = output.parent / f"{output.name}.log"
+    with open(log, "w") as printed:
+        process = subprocess.Popen(command, stdout=printed, stderr=subprocess.STDOUT, env=environment)
+    try:
+        if kill_when is None:
+            assert process.wait(timeout=600) == 0, log.read_text()
+            return
+        deadline = time.monotonic() + 300
+        while process.poll() is None and not kill_when(output, log.read_text()) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        process.kill()
+        assert process.wait() == -signal.SIGKILL, "the command ended before the phase: " + log.read_text()
+    finally:
+        process.kill()
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    output = tmp_path_factory.mktemp("uninterrupted")
+    _run_main(output)
+    return MultiCriticPPO.load(output / "model.zip")
+
+
+PHASES = {
+    "cloning": lambda output, printed: "behavior cloning: collecting" in printed,
+    "ppo": lambda output, printed: (output / "checkpoint.zip").exists(),
+    "save": lambda output, printed: (output / "model.zip").exists(),
+    "replay": lambda output, printed: (output / "model.json").exists(),
+}
+
+
+@pytest.mark.parametrize("phase", sorted(PHASES))
+def test_a_run_killed_in_any_phase_ends_as_an_uninterrupted_one_when_run_again(tmp_path, uninterrupted, phase):
+    """SIGKILL in the cloning, in PPO (after a checkpoint), at the save or in the replay; then the same command again."""
+    _run_main(tmp_path, kill_when=PHASES[phase])
+    _run_main(tmp_path)
+    model = MultiCriticPPO.load(tmp_path / "model.zip")
+    assert model.num_timesteps == uninterrupted.num_timesteps == 6144
+    # The entry's critics' warm-up (40960 steps) outlasts this budget: the actor is the clone in every run, cloned once.
+    assert model.value_warmup_until == uninterrupted.value_warmup_until
+    actor = [name for name in model.policy.state_dict() if not name.startswith(("value_net", "mlp_extractor.value"))]
+    for name in actor:
+        assert th.equal(model.policy.state_dict()[name], uninterrupted.policy.state_dict()[name]), name
+    for name in ("model.json", "replay.gif", "trajectories.png", "learning_curve.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert not (tmp_path / "checkpoint.zip").exists() and not list(tmp_path.glob(".*.tmp*"))
