@@ -36,7 +36,7 @@ from stable_baselines3.common.logger import configure
 
 import quad_envs  # noqa: F401  (registers the ids)
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
-from sb3_multicritic.common.callbacks import FleetMetricsCallback
+from sb3_multicritic.common.callbacks import InfoRatesCallback
 from sb3_multicritic.common.runtime import configure_cpu_training
 from sb3_multicritic.common.vec_env import make_vec_env_from_id
 
@@ -46,8 +46,8 @@ ALGOS = {
     "hybrid": (MultiCriticPPO, dict(critic="hybrid")),
     "multi": (MultiCriticPPO, dict(critic="multi")),
 }
-#: With --logging: "multi" again with a CSV logger and FleetMetricsCallback, to measure what logging costs.
-LOGGED = "multi + CSV log + FleetMetricsCallback"
+#: With --logging: "multi" again with a CSV logger and InfoRatesCallback, to measure what logging costs.
+LOGGED = "multi + CSV log + InfoRatesCallback"
 
 
 def make_env(name: str, n_agents: int, n_envs: int, seed: int):
@@ -112,7 +112,7 @@ def steps_per_second(
     if logging:
         folder = tempfile.mkdtemp()
         model.set_logger(configure(folder, ["csv"]))
-        callback = FleetMetricsCallback()
+        callback = InfoRatesCallback()
     start = time.perf_counter()
     model.learn(timesteps, callback=callback)
     elapsed = time.perf_counter() - start

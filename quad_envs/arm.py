@@ -9,6 +9,9 @@ import pybullet_data
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from quad_envs.checks import check_choice, check_rates
+from quad_envs.rendering import camera_frame
+
 # Tracked links of the KUKA iiwa and the joints each objective commands (its exclusive action slice).
 OBJECTIVES = (
     dict(name="elbow", link=3, joints=(0, 1, 2)),
@@ -70,10 +73,8 @@ class ArmEnv(gym.Env, EzPickle):
             max_joint_speed=max_joint_speed,
             render_mode=render_mode,
         )
-        if not isinstance(control_hz, (int, np.integer)) or control_hz < 1 or physics_hz % control_hz != 0:
-            raise ValueError(f"physics_hz={physics_hz} must be a multiple of control_hz={control_hz} (positive integers)")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"Unknown render_mode {render_mode!r}: expected one of (None, 'rgb_array')")
+        check_rates(physics_hz, control_hz)
+        check_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         self.physics_hz, self.control_hz = int(physics_hz), int(control_hz)
         self.substeps = self.physics_hz // self.control_hz
         self.max_episode_steps = max(1, int(round(episode_seconds * control_hz)))
@@ -169,10 +170,7 @@ class ArmEnv(gym.Env, EzPickle):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        view = p.computeViewMatrix([1.6, -1.2, 1.3], [0.0, 0.0, 0.6], [0, 0, 1], physicsClientId=self.client)
-        proj = p.computeProjectionMatrixFOV(60.0, 4.0 / 3.0, 0.05, 10.0, physicsClientId=self.client)
-        image = p.getCameraImage(320, 240, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=self.client)[2]
-        return np.reshape(np.asarray(image, dtype=np.uint8), (240, 320, 4))[:, :, :3]
+        return camera_frame(self.client, (320, 240), eye=(1.6, -1.2, 1.3), look_at=(0.0, 0.0, 0.6), far=10.0)
 
     def close(self) -> None:
         if self.client is not None and p.isConnected(self.client):

@@ -7,8 +7,10 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from quad_envs.bullet import BulletPhysics
-from quad_envs.fleet_task import ACTION_MODELS, COLLISION_MODES, OBS_PER_DRONE, FleetTask, check_choice
+from quad_envs.checks import check_choice
+from quad_envs.fleet_task import ACTION_MODELS, COLLISION_MODES, OBS_PER_DRONE, FleetTask
 from quad_envs.model import QuadrotorModel
+from quad_envs.rendering import camera_frame
 
 __all__ = ["ACTION_MODELS", "COLLISION_MODES", "OBS_PER_DRONE", "QuadFleetEnv"]
 
@@ -135,12 +137,8 @@ class QuadFleetEnv(gym.Env, EzPickle):
             self._target_markers = [p.createMultiBody(0, -1, shape, t.tolist(), physicsClientId=cid) for t in self.targets]
         if self.render_mode != "rgb_array":
             return None
-        width, height = self.render_size
         reach = self.arena_half_width
-        view = p.computeViewMatrix([0.0, -2.6 * reach, 2.2 * reach], [0.0, 0.0, 0.8], [0.0, 0.0, 1.0], physicsClientId=cid)
-        proj = p.computeProjectionMatrixFOV(60.0, width / height, 0.05, 50.0, physicsClientId=cid)
-        image = p.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=cid)[2]
-        return np.reshape(np.asarray(image, dtype=np.uint8), (height, width, 4))[:, :, :3]
+        return camera_frame(cid, self.render_size, eye=(0.0, -2.6 * reach, 2.2 * reach), look_at=(0.0, 0.0, 0.8))
 
     def close(self) -> None:
         if "task" in self.__dict__:

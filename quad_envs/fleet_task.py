@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from quad_envs.checks import check_choice, check_rates
 from quad_envs.controllers import VelocityController
 from quad_envs.model import QuadrotorModel
 from quad_envs.task_kernels import own_observation, step_events
@@ -22,12 +23,6 @@ COLLISION_MODELS = ("sphere", "bullet", "both")
 OBS_PER_DRONE = 15
 #: The state row of a drone that does not fly (removed or not yet joined): at the origin, level, at rest.
 PARKED_ROW = np.array([0.0] * 6 + [1.0] + [0.0] * 6)
-
-
-def check_choice(name: str, value: Any, allowed: tuple) -> None:
-    """:raises ValueError: naming ``name`` and the allowed values when ``value`` is not one of them"""
-    if value not in allowed:
-        raise ValueError(f"Unknown {name} {value!r}: expected one of {allowed}")
 
 
 class FleetTask:
@@ -149,13 +144,7 @@ class FleetTask:
         check_choice("collision_model", collision_model, COLLISION_MODELS)
         if not isinstance(n_drones, (int, np.integer)) or isinstance(n_drones, bool) or n_drones < 1:
             raise ValueError(f"n_drones must be a positive integer, got {n_drones!r}")
-        for name, rate in (("physics_hz", physics_hz), ("control_hz", control_hz)):
-            if not isinstance(rate, (int, np.integer)) or rate < 1:
-                raise ValueError(f"{name} must be a positive integer, got {rate!r}")
-        if physics_hz % control_hz != 0:
-            raise ValueError(
-                f"physics_hz={physics_hz} must be a multiple of control_hz={control_hz} (e.g. 240 and 30, 48 or 240)"
-            )
+        check_rates(physics_hz, control_hz)
         for name, value in (
             ("episode_seconds", episode_seconds),
             ("safety_radius", safety_radius),

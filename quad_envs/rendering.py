@@ -1,84 +1,29 @@
-"""Trajectory plots of recorded flights: paths coloured by speed, targets and collisions."""
+"""Frames of the Bullet envs, headless: Bullet's TinyRenderer through a fixed camera."""
 
-from pathlib import Path
+from collections.abc import Sequence
 
 import numpy as np
 
 
-def plot_trajectories(
-    positions: np.ndarray,
-    path: str | Path,
-    targets: np.ndarray | None = None,
-    collisions: list[tuple[int, int, int]] | None = None,
-    control_hz: float = 30.0,
-    title: str | None = None,
-) -> Path:
+def camera_frame(
+    client: int,
+    size: Sequence[int],
+    eye: Sequence[float],
+    look_at: Sequence[float],
+    fov: float = 60.0,
+    far: float = 50.0,
+) -> np.ndarray:
     """
-    Draw recorded drone paths to a PNG: top view (x, y) coloured by speed, and altitude over time.
+    The (height, width, 3) uint8 image of the Bullet client ``client`` seen from ``eye`` toward ``look_at`` (z up).
 
-    :param positions: (T, n, 3) positions of n drones over T steps (NaN where a drone is absent)
-    :param path: the PNG file to write
-    :param targets: (n, 3) targets, drawn as crosses
-    :param collisions: (step, i, j) triples, drawn as red circles at drone i's position
-    :param control_hz: steps per second, for the speed and the time axis
-    :param title: figure title
-    :return: the path written
+    :param size: (width, height) in pixels
+    :param fov: vertical field of view, degrees
+    :param far: far clipping distance, m
     """
-    import matplotlib
+    import pybullet as p
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.collections import LineCollection
-
-    positions = np.asarray(positions, dtype=float)
-    if positions.ndim != 3 or positions.shape[2] != 3 or positions.shape[0] < 2:
-        raise ValueError(f"positions must have shape (T >= 2, n, 3), got {positions.shape}")
-    steps, n_drones, _ = positions.shape
-    speed = np.linalg.norm(np.diff(positions, axis=0), axis=2) * control_hz  # (T - 1, n)
-    finite_speed = speed[np.isfinite(speed)]
-    vmax = float(finite_speed.max()) if finite_speed.size else 1.0
-
-    fig, (top, side) = plt.subplots(1, 2, figsize=(11, 4.8), gridspec_kw=dict(width_ratios=[1.2, 1]))
-    norm = plt.Normalize(0.0, max(vmax, 1e-6))
-    for i in range(n_drones):
-        segments = np.stack([positions[:-1, i, :2], positions[1:, i, :2]], axis=1)
-        keep = np.isfinite(segments).all(axis=(1, 2))
-        lines = LineCollection(segments[keep], cmap="viridis", norm=norm, linewidths=2)
-        lines.set_array(speed[keep, i])
-        top.add_collection(lines)
-        first = np.flatnonzero(np.isfinite(positions[:, i, 0]))
-        if first.size:
-            top.plot(*positions[first[0], i, :2], "o", color="k", markersize=4)
-        side.plot(np.arange(steps) / control_hz, positions[:, i, 2], linewidth=1.2, label=f"drone {i}")
-    if targets is not None:
-        top.plot(targets[:, 0], targets[:, 1], "x", color="tab:red", markersize=8, label="targets")
-    for step, i, _j in collisions or []:
-        top.plot(*positions[step, i, :2], "o", markersize=14, markerfacecolor="none", markeredgecolor="red")
-    fig.colorbar(lines, ax=top, label="speed (m/s)")  # type: ignore[possibly-undefined]
-    finite = positions[np.isfinite(positions).all(axis=2)]
-    pad = 0.2
-    top.set_xlim(finite[:, 0].min() - pad, finite[:, 0].max() + pad)
-    top.set_ylim(finite[:, 1].min() - pad, finite[:, 1].max() + pad)
-    top.set_aspect("equal")
-    top.set_xlabel("x (m)")
-    top.set_ylabel("y (m)")
-    top.set_title("paths (start: dot, target: cross)")
-    side.set_xlabel("time (s)")
-    side.set_ylabel("altitude (m)")
-    if n_drones <= 8:
-        side.legend(fontsize=7)
-    if title:
-        fig.suptitle(title)
-    return save_figure(fig, path)
-
-
-def save_figure(fig, path: str | Path) -> Path:
-    """Lay out, write (creating the folder) and close a matplotlib figure; returns the path."""
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    width, height = int(size[0]), int(size[1])
+    view = p.computeViewMatrix(list(eye), list(look_at), [0.0, 0.0, 1.0], physicsClientId=client)
+    projection = p.computeProjectionMatrixFOV(fov, width / height, 0.05, far, physicsClientId=client)
+    image = p.getCameraImage(width, height, view, projection, renderer=p.ER_TINY_RENDERER, physicsClientId=client)[2]
+    return np.reshape(np.asarray(image, dtype=np.uint8), (height, width, 4))[:, :, :3]

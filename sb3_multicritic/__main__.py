@@ -19,7 +19,7 @@ import quad_envs  # noqa: F401  (registers the env ids)
 from sb3_multicritic import MultiCriticPPO, similarity
 from sb3_multicritic.common.callbacks import (
     BehaviorCloningCallback,
-    FleetMetricsCallback,
+    InfoRatesCallback,
 )
 from sb3_multicritic.common.checkpoints import (
     attempt_logger,
@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> None:
     hyperparams = zoo_hyperparams(ENV_ID)
     config_envs = int(hyperparams.pop("n_envs", 4))
     vectorization_mode = hyperparams.pop("vectorization_mode", "sync")
-    callbacks = [FleetMetricsCallback(), *pop_callbacks(hyperparams)]  # the entry's warm start by behavior cloning
+    callbacks = [InfoRatesCallback(), *pop_callbacks(hyperparams)]  # the entry's warm start by behavior cloning
     for callback in callbacks:
         if isinstance(callback, BehaviorCloningCallback):
             if args.expert_steps is not None:

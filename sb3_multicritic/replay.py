@@ -41,7 +41,7 @@ def replay(
     """
     import imageio.v2 as imageio
 
-    from quad_envs.rendering import plot_trajectories
+    from sb3_multicritic.plots import plot_trajectories
 
     if gif is not None and env.render_mode != "rgb_array":
         raise ValueError(f"a GIF needs an env made with render_mode='rgb_array', got render_mode={env.render_mode!r}")

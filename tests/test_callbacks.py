@@ -1,4 +1,4 @@
-"""FleetMetricsCallback: collision and at-target rates from the episodes' infos; BehaviorCloningCallback: the warm start."""
+"""InfoRatesCallback: rates of info keys (the fleets' collisions, at target); BehaviorCloningCallback: the warm start."""
 
 import gymnasium as gym
 import numpy as np
@@ -10,7 +10,7 @@ from stable_baselines3.common.logger import configure
 
 from quad_envs import MultiQuadNavEnv, PotentialFieldPolicy
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
-from sb3_multicritic.common.callbacks import BehaviorCloningCallback, FleetMetricsCallback
+from sb3_multicritic.common.callbacks import BehaviorCloningCallback, FleetMetricsCallback, InfoRatesCallback
 
 
 class ScriptedFleet(gym.Wrapper):
@@ -35,20 +35,33 @@ def test_rates_match_the_scripted_episodes(tmp_path):
     env = make_vec_env(lambda: ScriptedFleet(MultiAgentGoalEnv(n_agents=2)), n_envs=1, seed=0)
     model = MultiCriticPPO("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0)
     model.set_logger(configure(str(tmp_path), ["csv"]))
-    callback = FleetMetricsCallback()
+    callback = InfoRatesCallback()
     model.learn(256, callback=callback)  # 8 episodes: 4 with a collision
-    assert list(callback.collisions) == [True, False] * 4
+    assert list(callback.rates["collision_rate"]) == [1.0, 0.0] * 4
     rows = (tmp_path / "progress.csv").read_text().splitlines()
     last = dict(zip(rows[0].split(","), rows[-1].split(",")))
     assert float(last["rollout/collision_rate"]) == pytest.approx(0.5)
     assert float(last["rollout/at_target_rate"]) == pytest.approx(0.5)
 
 
+def test_rates_of_other_info_keys(tmp_path):
+    env = make_vec_env(lambda: ScriptedFleet(MultiAgentGoalEnv(n_agents=2)), n_envs=1, seed=0)
+    model = MultiCriticPPO("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    callback = InfoRatesCallback(ever=dict(bump_rate="collided"), at_end=dict(home_rate="at_target", other="absent"))
+    model.learn(256, callback=callback)
+    assert list(callback.rates["bump_rate"]) == [1.0, 0.0] * 4 and list(callback.rates["home_rate"]) == [0.5] * 8
+    header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
+    assert {"rollout/bump_rate", "rollout/home_rate"} <= set(header)
+    assert not {"rollout/collision_rate", "rollout/at_target_rate", "rollout/other"} & set(header)
+    assert FleetMetricsCallback is InfoRatesCallback  # the earlier name
+
+
 def test_logged_on_the_quadcopter_env(tmp_path):
     env = make_vec_env(MultiQuadNavEnv, n_envs=2, seed=0, env_kwargs=dict(n_drones=3, episode_seconds=1.0))
     model = MultiCriticPPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=1, seed=0)
     model.set_logger(configure(str(tmp_path), ["csv"]))
-    model.learn(256, callback=FleetMetricsCallback())
+    model.learn(256, callback=InfoRatesCallback())
     header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
     assert {"rollout/collision_rate", "rollout/at_target_rate", "rollout/success_rate", "rollout/similarity"} <= set(header)
 

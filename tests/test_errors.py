@@ -92,10 +92,24 @@ class TwoRewards(gym.Wrapper):
     reward_space = spaces.Box(-np.inf, np.inf, (2,))
 
 
+class ThreeActions(gym.ActionWrapper):
+    """Pendulum with a 3-dimensional action (the torque is its first)."""
+
+    action_space = spaces.Box(-2.0, 2.0, (3,), dtype=np.float32)
+
+    def action(self, action):
+        return action[:1]
+
+
 def test_action_that_cannot_be_split_equally_or_bad_n_critics():
     env = make_vec_env(lambda: TwoRewards(gym.make("Pendulum-v1")), n_envs=1)
-    with pytest.raises(ValueError, match="1 dimensions, which cannot be split equally among 2 components"):
-        MultiCriticPPO("MlpPolicy", env, critic="multi")
+    with pytest.raises(
+        ValueError, match=r"1 dimension\(s\) for 2 components, so the components share it .* needs ratio='joint'"
+    ):
+        MultiCriticPPO("MlpPolicy", env, critic="hybrid")
+    three = make_vec_env(lambda: TwoRewards(ThreeActions(gym.make("Pendulum-v1"))), n_envs=1)
+    with pytest.raises(ValueError, match="3 dimensions, which cannot be split equally among 2 components: pass action_groups"):
+        MultiCriticPPO("MlpPolicy", three, critic="multi")
     MultiCriticPPO("MlpPolicy", env, critic="multi", ratio="joint")  # one joint ratio: nothing to split
     with pytest.raises(ValueError, match="n_critics must be a positive integer"):
         MultiCriticPPO("MlpPolicy", env, n_critics=0)

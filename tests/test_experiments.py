@@ -76,7 +76,7 @@ def test_summary_numbers_equal_a_hand_computation(tmp_path):
 
 def test_a_killed_grid_run_again_finishes_only_what_was_missing(tmp_path, monkeypatch):
     specs = tiny_grid()
-    original = callbacks.FleetMetricsCallback._on_step
+    original = callbacks.InfoRatesCallback._on_step
     calls = {"n": 0}
 
     def killed_half_way(self):
@@ -85,10 +85,10 @@ def test_a_killed_grid_run_again_finishes_only_what_was_missing(tmp_path, monkey
         calls["n"] += 1
         return original(self)
 
-    monkeypatch.setattr(callbacks.FleetMetricsCallback, "_on_step", killed_half_way)
+    monkeypatch.setattr(callbacks.InfoRatesCallback, "_on_step", killed_half_way)
     with pytest.raises(KeyboardInterrupt):
         run_grid(specs, tmp_path, workers=1)
-    monkeypatch.setattr(callbacks.FleetMetricsCallback, "_on_step", original)
+    monkeypatch.setattr(callbacks.InfoRatesCallback, "_on_step", original)
     interrupted = tmp_path / specs[1].name
     assert (interrupted / "checkpoint.zip").exists() and not (interrupted / "metrics.json").exists()
 

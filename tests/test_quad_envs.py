@@ -10,7 +10,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
 from quad_envs import ACTION_MODELS, WIND_MODES, ArmEnv, MultiQuadNavEnv, PotentialFieldPolicy, QuadHoverEnv, QuadrotorModel
-from quad_envs.rendering import plot_trajectories
+from sb3_multicritic.plots import plot_trajectories
 
 G = 9.81
 DT = 1.0 / 30.0

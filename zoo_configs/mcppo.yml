@@ -18,25 +18,14 @@ sb3_multicritic/MultiAgentGoal-v0:
   critic: multi
 
 # 4-drone navigation, direction commands, trained on the batched env (vectorization_mode; evaluated on the Bullet
-# env): a warm start from the scripted fleet, then PPO. The callback clones
-# quad_envs.PotentialFieldPolicy (MultiQuadNavEnv.scripted_action) into the shared actor from 40k expert steps,
-# sets the exploration std to exp(-1) and trains the critics alone for the first 40960 steps; then PPO trains
-# actor and critics on the env's rewards, with the penalty at the closest approach ahead (proximity_horizon) and the
-# bound loss. Reaches the bar of the tooling issue (90% of drones at target, at most 5% of episodes with a
-# collision, within 2M env steps) in 240k env steps (40k the expert's), about 11 min per seed (two at a time on the
-# 2-core dev machine). Measured with the zoo launcher (seeds 0-3), then python -m sb3_multicritic.evaluation MODEL
-# --env quad_envs/MultiQuadNav-v0 --env-kwargs n_drones:4 observe_neighbors:3 --episodes 100 (deterministic,
-# seeds from 500000): 99.0% of drones at target / 1% of episodes with a collision, 97.5% / 3%, 98.3% / 2%, 98.3% / 2%
-# (aggregated reward 817, 807, 800, 787). On the batched env (vectorization_mode: vector_entry_point, seeds 0-2,
-# 4.5 min per seed at 870-1010 training steps/s, the update being the bottleneck), evaluated on the Bullet env:
-# 99.0% / 1%, 98.5% / 2%, 98.3% / 2% (docs/results/batched_navigation.json).
-# Without the critics' warm-up (value_warmup_steps 0) PPO's first updates, on untrained critics, cost seed 0 most of
-# the clone's avoidance: 94.3% / 6% (seed 1: 98.0% / 2%); the clone alone (seed 0, no PPO): 100% / 0%.
-# The scripted fleet: 99% / 0% on these episodes; straight flights at full speed: 87% / 19%.
-# From scratch (no callback, log_std 0, learning_rate lin_3e-4 and the rest as here, or a joint actor, other
-# penalties, gSDE, collision_mode remove, mirrored targets) every variant tried plateaued at 78-86% of drones at
-# target and 15-25% of episodes with a collision within 2M steps: PPO alone does not find the avoidance, though
-# the actor can hold it.
+# env): a warm start that clones quad_envs.PotentialFieldPolicy (the scripted fleet, MultiQuadNavEnv.scripted_action)
+# into the shared actor from 40k expert steps, sets the exploration std to exp(-1) and trains the critics alone for
+# 40960 steps; then PPO on the env's rewards, with the penalty at the closest approach ahead (proximity_horizon) and
+# the bound loss. Measured (seeds 0-2, 4.5 min each on one core; python -m sb3_multicritic.evaluation MODEL --env
+# quad_envs/MultiQuadNav-v0 --env-kwargs n_drones:4 observe_neighbors:3 --episodes 100, deterministic): 99.0% / 1%,
+# 98.5% / 2%, 98.3% / 2% of drones at target / episodes with a collision (docs/results/batched_navigation.json; the
+# scripted fleet 99% / 0%, straight flights at full speed 87% / 19%). Runs from scratch (no warm start):
+# docs/results/from_scratch_runs.json. The entry's earlier measurements are in CHANGELOG.md.
 quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e5

@@ -9,42 +9,60 @@ from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 
 
-class FleetMetricsCallback(BaseCallback):
+class InfoRatesCallback(BaseCallback):
     """
-    Logs, over the last ``window`` episodes, ``rollout/collision_rate`` (the share of episodes with a collision)
-    and ``rollout/at_target_rate`` (the share of drones at their target when the episode ended), from the
-    ``info["collided"]`` and ``info["at_target"]`` of the quadcopter envs. SB3 logs ``rollout/success_rate``
-    itself from ``info["is_success"]``.
+    Logs rates of info keys over the last ``window`` episodes: for each ``name: key`` of ``ever``,
+    ``rollout/<name>``, the share of episodes in which ``info[key]`` was true (any element) at some step; for
+    each of ``at_end``, the mean of ``info[key]`` at the episodes' last steps. The defaults are the quadcopter
+    fleets' ``collision_rate`` (from ``info["collided"]``) and ``at_target_rate`` (the share of drones at their
+    target when the episode ended, ``info["at_target"]``). SB3 logs ``rollout/success_rate`` itself from
+    ``info["is_success"]``. An env whose infos lack a key logs nothing for it.
 
+    :param ever: ``{name: info key}`` of events counted once per episode
+    :param at_end: ``{name: info key}`` of values averaged at the episodes' ends
     :param window: number of episodes averaged
     """
 
-    def __init__(self, window: int = 100, verbose: int = 0):
+    def __init__(
+        self,
+        ever: dict[str, str] | None = None,
+        at_end: dict[str, str] | None = None,
+        window: int = 100,
+        verbose: int = 0,
+    ):
         super().__init__(verbose)
-        self.collisions: deque = deque(maxlen=window)
-        self.at_target: deque = deque(maxlen=window)
-        self._collided: np.ndarray | None = None
+        self.ever = dict(collision_rate="collided") if ever is None else dict(ever)
+        self.at_end = dict(at_target_rate="at_target") if at_end is None else dict(at_end)
+        self.rates: dict[str, deque] = {name: deque(maxlen=window) for name in (*self.ever, *self.at_end)}
+        self._seen: dict[str, np.ndarray] = {}
 
     def _on_training_start(self) -> None:
-        self._collided = np.zeros(self.training_env.num_envs, dtype=bool)
+        self._seen = {name: np.zeros(self.training_env.num_envs, dtype=bool) for name in self.ever}
 
     def _on_step(self) -> bool:
-        assert self._collided is not None
         for idx, (info, done) in enumerate(zip(self.locals["infos"], self.locals["dones"])):
-            if "collided" in info:
-                self._collided[idx] |= bool(np.any(info["collided"]))
-            if done:
-                self.collisions.append(self._collided[idx])
-                self._collided[idx] = False
-                if "at_target" in info:
-                    self.at_target.append(float(np.mean(info["at_target"])))
+            for name, key in self.ever.items():
+                if key in info:
+                    self._seen[name][idx] |= bool(np.any(info[key]))
+            if not done:
+                continue
+            for name, key in self.ever.items():
+                if self._seen[name][idx] or key in info:
+                    self.rates[name].append(float(self._seen[name][idx]))
+                self._seen[name][idx] = False
+            for name, key in self.at_end.items():
+                if key in info:
+                    self.rates[name].append(float(np.mean(info[key])))
         return True
 
     def _on_rollout_end(self) -> None:
-        if self.collisions:
-            self.logger.record("rollout/collision_rate", float(np.mean(self.collisions)))
-        if self.at_target:
-            self.logger.record("rollout/at_target_rate", float(np.mean(self.at_target)))
+        for name, values in self.rates.items():
+            if values:
+                self.logger.record(f"rollout/{name}", float(np.mean(values)))
+
+
+#: The name of earlier releases: :class:`InfoRatesCallback` with its defaults logs the fleets' rates.
+FleetMetricsCallback = InfoRatesCallback
 
 
 class BehaviorCloningCallback(BaseCallback):

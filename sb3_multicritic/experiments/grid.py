@@ -321,7 +321,7 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
 
     import quad_envs  # noqa: F401  (registers the env ids in worker processes)
     from sb3_multicritic import MultiCriticPPO
-    from sb3_multicritic.common.callbacks import FleetMetricsCallback
+    from sb3_multicritic.common.callbacks import InfoRatesCallback
     from sb3_multicritic.common.checkpoints import (
         attempt_logger,
         save_atomically,
@@ -337,7 +337,7 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     hyperparams = dict(spec.hyperparams)
     n_envs = int(hyperparams.pop("n_envs", 4))
     vectorization_mode = hyperparams.pop("vectorization_mode", "sync")
-    callbacks = [FleetMetricsCallback(), *pop_callbacks(hyperparams)]
+    callbacks = [InfoRatesCallback(), *pop_callbacks(hyperparams)]
     env_kwargs = {**spec.env_kwargs, "n_drones": spec.n_drones}
     env = make_vec_env_from_id(spec.env_id, n_envs, spec.seed, env_kwargs, vectorization_mode)
     logger = attempt_logger(folder)

@@ -301,6 +301,12 @@ class MultiCriticPPO(PPO):
         self._n_dims = n_dims
         self._dim_group: np.ndarray | None = None
         if self.action_groups is None:
+            if self.ratio != "joint" and n_dims < k:
+                raise ValueError(
+                    f"The action has {n_dims} dimension(s) for {k} components, so the components share it (e.g. the "
+                    f"objectives of one agent, as in MO-Gymnasium): that needs ratio='joint' (got ratio={self.ratio!r}); "
+                    "action_groups cannot give each component its own part"
+                )
             if self.ratio != "joint":
                 raise ValueError(
                     f"The action has {n_dims} dimensions, which cannot be split equally among {k} components: "
