@@ -29,6 +29,7 @@ from sb3_multicritic.common.checkpoints import (
 )
 from sb3_multicritic.common.cli import add_debug_flag, run_command
 from sb3_multicritic.common.runtime import configure_cpu_training
+from sb3_multicritic.common.type_aliases import CRITIC_MODES
 from sb3_multicritic.common.vec_env import make_vec_env_from_id
 from sb3_multicritic.experiments.grid import (
     pop_callbacks,
@@ -44,7 +45,7 @@ ENV_ID = "quad_envs/MultiQuadNav-v0"
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--critic", choices=["single", "hybrid", "multi"], default="multi")
+    parser.add_argument("--critic", choices=CRITIC_MODES, default="multi")
     parser.add_argument("--n-drones", type=int, default=4)
     parser.add_argument("--timesteps", type=int, default=60_000)
     parser.add_argument("--n-envs", type=int, default=None, help="default: the config's n_envs")

@@ -90,7 +90,7 @@ def test_buffer_gae_with_lambda_one_is_discounted_return():
     """With gae_lambda=1 and V=0 the return is the plain discounted sum the paper writes."""
     space = ScriptedEnv().observation_space
     buffer = MultiCriticRolloutBuffer(
-        4, space, ScriptedEnv().action_space, device="cpu", gae_lambda=1.0, gamma=0.5, n_critics=2
+        4, space, ScriptedEnv().action_space, device="cpu", gae_lambda=1.0, gamma=0.5, n_values=2
     )
     rewards = np.array([[1.0, 0.0], [2.0, 1.0], [4.0, 1.0], [8.0, 1.0]])
     for t in range(4):

@@ -18,8 +18,9 @@ class MultiCriticRolloutBuffer(RolloutBuffer):
     """
     Rollout buffer of :class:`~sb3_multicritic.MultiCriticPPO`.
 
-    Like SB3's ``RolloutBuffer``, with a trailing component axis of size ``n_critics`` on rewards, values,
-    returns, advantages, dones and alive masks, and ``n_log_probs`` log-probabilities per step (1 for the
+    Like SB3's ``RolloutBuffer``, with a trailing axis of size ``n_values`` (the values per state: one per reward
+    component, or 1 for ``critic="single"``) on rewards, values, returns, advantages and dones, of size ``n_critics``
+    (the reward components) on the alive masks, and ``n_log_probs`` log-probabilities per step (1 for the
     joint ratio, one per agent or one per action dimension). GAE runs per component, each with its own
     ``done`` (the episode's end or the end of that component's agent):
 
@@ -34,8 +35,8 @@ class MultiCriticRolloutBuffer(RolloutBuffer):
     :param gae_lambda: GAE lambda (1.0: Monte-Carlo returns with bootstrap)
     :param gamma: discount factor
     :param n_envs: number of parallel envs
-    :param n_critics: number of reward components
-    :param n_agents: number of alive-mask columns (the reward components; ``n_critics`` by default)
+    :param n_values: number of values per state
+    :param n_critics: number of reward components, the alive masks' columns (``n_values`` by default)
     :param n_log_probs: number of log-probabilities stored per step
     """
 
@@ -48,12 +49,12 @@ class MultiCriticRolloutBuffer(RolloutBuffer):
         gae_lambda: float = 1,
         gamma: float = 0.99,
         n_envs: int = 1,
-        n_critics: int = 1,
-        n_agents: int | None = None,
+        n_values: int = 1,
+        n_critics: int | None = None,
         n_log_probs: int = 1,
     ):
-        self.n_critics = n_critics
-        self.n_agents = n_critics if n_agents is None else n_agents
+        self.n_values = n_values
+        self.n_critics = n_values if n_critics is None else n_critics
         self.n_log_probs = n_log_probs
         super().__init__(buffer_size, observation_space, action_space, device, gae_lambda, gamma, n_envs)
 
@@ -62,14 +63,14 @@ class MultiCriticRolloutBuffer(RolloutBuffer):
 
     def reset(self) -> None:
         self._reset_observations()
-        shape, per_component = (self.buffer_size, self.n_envs), (self.buffer_size, self.n_envs, self.n_critics)
+        shape, per_component = (self.buffer_size, self.n_envs), (self.buffer_size, self.n_envs, self.n_values)
         self.actions = np.zeros((*shape, self.action_dim), dtype=self.action_space.dtype)
         self.rewards = np.zeros(per_component, dtype=np.float32)
         self.returns = np.zeros(per_component, dtype=np.float32)
         self.values = np.zeros(per_component, dtype=np.float32)
         self.advantages = np.zeros(per_component, dtype=np.float32)
         self.dones = np.zeros(per_component, dtype=np.float32)
-        self.alive = np.ones((*shape, self.n_agents), dtype=np.float32)
+        self.alive = np.ones((*shape, self.n_critics), dtype=np.float32)
         self.episode_starts = np.zeros(shape, dtype=np.float32)
         self.log_probs = np.zeros((*shape, self.n_log_probs), dtype=np.float32)
         self.generator_ready = False
@@ -94,21 +95,21 @@ class MultiCriticRolloutBuffer(RolloutBuffer):
         """
         :param obs: observations s_t
         :param action: actions a_t
-        :param reward: rewards r_t, shape (n_envs, n_critics)
+        :param reward: rewards r_t, shape (n_envs, n_values)
         :param episode_start: whether s_t starts an episode, shape (n_envs,)
-        :param value: V(s_t), shape (n_envs, n_critics)
+        :param value: V(s_t), shape (n_envs, n_values)
         :param log_prob: log-probabilities of a_t, shape (n_envs, n_log_probs)
-        :param dones: per-component end after this step (episode end or the agent's own end), (n_envs, n_critics)
-        :param alive: whether each component's agent acted at s_t, (n_envs, n_agents); None: all alive
+        :param dones: per-component end after this step (episode end or the agent's own end), (n_envs, n_values)
+        :param alive: whether each component's agent acted at s_t, (n_envs, n_critics); None: all alive
         """
         self._add_observations(obs)  # type: ignore[arg-type]
         self.actions[self.pos] = np.array(action).reshape((self.n_envs, self.action_dim))
-        self.rewards[self.pos] = np.asarray(reward).reshape(self.n_envs, self.n_critics)
+        self.rewards[self.pos] = np.asarray(reward).reshape(self.n_envs, self.n_values)
         self.episode_starts[self.pos] = np.array(episode_start)
-        self.values[self.pos] = value.detach().cpu().numpy().reshape(self.n_envs, self.n_critics)
+        self.values[self.pos] = value.detach().cpu().numpy().reshape(self.n_envs, self.n_values)
         self.log_probs[self.pos] = log_prob.detach().cpu().numpy().reshape(self.n_envs, self.n_log_probs)
-        self.dones[self.pos] = np.asarray(dones).reshape(self.n_envs, self.n_critics)
-        self.alive[self.pos] = 1.0 if alive is None else np.asarray(alive).reshape(self.n_envs, self.n_agents)
+        self.dones[self.pos] = np.asarray(dones).reshape(self.n_envs, self.n_values)
+        self.alive[self.pos] = 1.0 if alive is None else np.asarray(alive).reshape(self.n_envs, self.n_critics)
         self.pos += 1
         if self.pos == self.buffer_size:
             self.full = True
@@ -117,10 +118,10 @@ class MultiCriticRolloutBuffer(RolloutBuffer):
         """
         Per-component GAE(lambda) advantages and TD(lambda) returns.
 
-        :param last_values: V(s_T) of the observation after the last step, shape (n_envs, n_critics)
+        :param last_values: V(s_T) of the observation after the last step, shape (n_envs, n_values)
         :param dones: unused, the per-component dones given to :meth:`add` are used (SB3 signature)
         """
-        next_values = last_values.detach().cpu().numpy().reshape(self.n_envs, self.n_critics)
+        next_values = last_values.detach().cpu().numpy().reshape(self.n_envs, self.n_values)
         last_gae_lam = 0
         for step in reversed(range(self.buffer_size)):
             next_non_terminal = 1.0 - self.dones[step]

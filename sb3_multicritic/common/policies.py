@@ -23,8 +23,7 @@ from torch import nn
 from sb3_multicritic.common.distributions import (
     AgentwiseStateDependentNoiseDistribution,
 )
-
-CRITIC_MODES = ("single", "hybrid", "multi")
+from sb3_multicritic.common.type_aliases import CRITIC_MODES, CriticMode, n_value_outputs
 
 
 class EnsembleCritic(nn.Module):
@@ -209,7 +208,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         net_arch: list[int] | dict[str, list[int]] | None = None,
         activation_fn: type[nn.Module] = nn.Tanh,
         *args: Any,
-        critic: str = "single",
+        critic: CriticMode = "single",
         n_critics: int = 1,
         critic_net_arch: list[int] | list[list[int]] | None = None,
         shared_actor: bool = False,
@@ -219,7 +218,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
             raise ValueError(f"Unknown critic {critic!r}: expected one of {CRITIC_MODES}")
         if int(n_critics) < 1:
             raise ValueError(f"n_critics must be a positive integer, got {n_critics!r}")
-        self.critic = critic
+        self.critic: CriticMode = critic
         self.n_critics = int(n_critics)
         if critic_net_arch is None and isinstance(net_arch, dict) and "vf" in net_arch:
             critic_net_arch = net_arch["vf"]
@@ -234,7 +233,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
     @property
     def n_value_outputs(self) -> int:
         """Number of values the critic returns per state (1 for ``"single"``)."""
-        return 1 if self.critic == "single" else self.n_critics
+        return n_value_outputs(self.critic, self.n_critics)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

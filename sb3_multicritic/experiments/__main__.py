@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from sb3_multicritic.common.cli import add_debug_flag, run_command
+from sb3_multicritic.common.type_aliases import CRITIC_MODES
 from sb3_multicritic.experiments.grid import PROFILES, grid, run_grid
 from sb3_multicritic.experiments.report import write_report
 
@@ -27,7 +28,7 @@ def main(argv: list[str] | None = None) -> None:
     run.add_argument("--root", type=Path, required=True, help="results folder, one subfolder per run")
     run.add_argument("--env-id")
     run.add_argument("--n-drones", type=int, nargs="+")
-    run.add_argument("--critics", nargs="+", choices=["single", "hybrid", "multi"])
+    run.add_argument("--critics", nargs="+", choices=CRITIC_MODES)
     run.add_argument("--seeds", type=int)
     run.add_argument("--timesteps", type=int, help="budget per run in env steps")
     run.add_argument("--from-scratch", action="store_true", help="without the entry's callbacks (its warm start)")

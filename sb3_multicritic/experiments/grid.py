@@ -22,6 +22,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from sb3_multicritic.common.type_aliases import CRITIC_MODES
+
 if TYPE_CHECKING:
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -30,14 +32,14 @@ PROFILES: dict[str, dict[str, Any]] = {
     "quick": dict(
         env_id="quad_envs/MultiQuadNav-v0",
         n_drones=[2, 4, 6],
-        critics=["single", "hybrid", "multi"],
+        critics=list(CRITIC_MODES),
         seeds=5,
         timesteps=80_000,
     ),
     "paper": dict(
         env_id="quad_envs/MultiQuadNav-v0",
         n_drones=[2, 3, 4, 5, 6, 7, 10, 14],
-        critics=["single", "hybrid", "multi"],
+        critics=list(CRITIC_MODES),
         seeds=8,
         timesteps=2_000_000,
     ),

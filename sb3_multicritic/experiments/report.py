@@ -8,7 +8,9 @@ from typing import Any
 
 import numpy as np
 
-CRITIC_ORDER = ("single", "hybrid", "multi")
+from sb3_multicritic.common.type_aliases import CRITIC_MODES
+
+CRITIC_ORDER = CRITIC_MODES
 
 
 def collect(root: str | Path) -> list[dict[str, Any]]:

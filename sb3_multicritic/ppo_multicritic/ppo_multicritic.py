@@ -27,7 +27,8 @@ from sb3_multicritic.common.buffers import (
 )
 from sb3_multicritic.common.distributions import log_prob_per_dim, n_action_dims
 from sb3_multicritic.common.metrics import similarity
-from sb3_multicritic.common.policies import CRITIC_MODES, MultiCriticPolicy
+from sb3_multicritic.common.policies import MultiCriticPolicy
+from sb3_multicritic.common.type_aliases import CRITIC_MODES, RATIO_MODES, CriticMode, RatioMode, n_value_outputs
 from sb3_multicritic.common.wrappers import (
     alive_from_info,
     alive_from_infos,
@@ -41,8 +42,6 @@ from sb3_multicritic.ppo_multicritic.policies import (
 )
 
 SelfMultiCriticPPO = TypeVar("SelfMultiCriticPPO", bound="MultiCriticPPO")
-
-RATIO_MODES = ("joint", "per_agent", "per_dim")
 
 
 def _masked_mean(values: th.Tensor, mask: th.Tensor | None) -> th.Tensor:
@@ -145,8 +144,8 @@ class MultiCriticPPO(PPO):
         verbose: int = 0,
         seed: int | None = None,
         device: th.device | str = "auto",
-        critic: str = "multi",
-        ratio: str | None = None,
+        critic: CriticMode = "multi",
+        ratio: RatioMode | None = None,
         action_groups: list[int] | None = None,
         n_critics: int | None = None,
         reward_key: str = "reward_vector",
@@ -159,10 +158,10 @@ class MultiCriticPPO(PPO):
             raise ValueError(f"Unknown ratio {ratio!r}: expected one of {RATIO_MODES} (or None for the default)")
         if n_critics is not None and (not isinstance(n_critics, (int, np.integer)) or n_critics < 1):
             raise ValueError(f"n_critics must be a positive integer or None, got {n_critics!r}")
-        self.critic = critic
+        self.critic: CriticMode = critic
         self.ratio = ratio if ratio is not None else ("joint" if critic == "single" else "per_dim")
         self.action_groups = None if action_groups is None else [int(size) for size in action_groups]
-        self.n_critics = None if n_critics is None else int(n_critics)
+        self.n_critics: int = 0 if n_critics is None else int(n_critics)  # 0 until inferred from the env
         self.reward_key = reward_key
         if not np.isfinite(bound_coef) or bound_coef < 0:
             raise ValueError(f"bound_coef must be a finite number >= 0, got {bound_coef!r}")
@@ -203,11 +202,11 @@ class MultiCriticPPO(PPO):
     def _setup_model(self) -> None:
         if self.env is not None:
             self._check_env_reward_scaling(self.env)
-            if self.n_critics is None:
+            if not self.n_critics:
                 self.n_critics = self._infer_n_critics(self.env)
             if self.action_groups is None:
                 self.action_groups = self._env_action_groups(self.env)
-        if self.n_critics is None:
+        if not self.n_critics:
             raise ValueError("n_critics is unknown: pass n_critics or an env")
         self._setup_action_groups()
         if self.bound_coef > 0 and (self.use_sde or not isinstance(self.action_space, spaces.Box)):
@@ -234,8 +233,8 @@ class MultiCriticPPO(PPO):
         n_log_probs = {"joint": 1, "per_agent": self.n_critics, "per_dim": self._n_dims}[self.ratio]
         self.rollout_buffer_kwargs = {
             **self.rollout_buffer_kwargs,
-            "n_critics": self.n_value_outputs,
-            "n_agents": self.n_critics,
+            "n_values": self.n_value_outputs,
+            "n_critics": self.n_critics,
             "n_log_probs": n_log_probs,
         }
         super()._setup_model()
@@ -246,7 +245,7 @@ class MultiCriticPPO(PPO):
     @property
     def n_value_outputs(self) -> int:
         """Number of value estimates per state: 1 for ``"single"``, ``n_critics`` otherwise."""
-        return 1 if self.critic == "single" else int(self.n_critics)  # type: ignore[arg-type]
+        return n_value_outputs(self.critic, self.n_critics)
 
     def _check_env_reward_scaling(self, env: VecEnv) -> None:
         vec_normalize = unwrap_vec_wrapper(env, VecNormalize)
@@ -289,7 +288,7 @@ class MultiCriticPPO(PPO):
         return None if groups is None else [int(size) for size in groups]
 
     def _setup_action_groups(self) -> None:
-        k = int(self.n_critics)  # type: ignore[arg-type]
+        k = self.n_critics
         n_dims = n_action_dims(self.action_space)
         if isinstance(self.action_space, spaces.Discrete) and k > 1 and self.ratio != "joint":
             raise ValueError(
@@ -356,7 +355,7 @@ class MultiCriticPPO(PPO):
             return per_dim
         if self.ratio == "joint":
             return per_dim.sum(dim=1, keepdim=True)
-        per_agent = th.zeros(per_dim.shape[0], int(self.n_critics), device=per_dim.device)  # type: ignore[arg-type]
+        per_agent = th.zeros(per_dim.shape[0], self.n_critics, device=per_dim.device)
         return per_agent.index_add_(1, self._dim_group_th.to(per_dim.device), per_dim)
 
     def _policy_advantages(self, advantages: th.Tensor, alive: th.Tensor | None) -> tuple[th.Tensor, th.Tensor | None]:
@@ -386,7 +385,7 @@ class MultiCriticPPO(PPO):
     def _reset_episode_state(self) -> None:
         """Alive masks and vector returns of the episodes that the env's last reset started."""
         venv = self.env.unwrapped
-        k = int(self.n_critics)  # type: ignore[arg-type]
+        k = self.n_critics
         self._last_alive = alive_from_infos([info or {} for info in _reset_infos(venv)], k)
         self._episode_vector_returns = np.zeros((self.n_envs, k), dtype=np.float64)
 
@@ -417,7 +416,7 @@ class MultiCriticPPO(PPO):
         assert isinstance(rollout_buffer, MultiCriticRolloutBuffer)
         assert self._last_alive is not None and self._episode_vector_returns is not None
         self.policy.set_training_mode(False)
-        k = int(self.n_critics)  # type: ignore[arg-type]
+        k = self.n_critics
         n_steps = 0
         rollout_buffer.reset()
         if self.use_sde:
@@ -548,7 +547,7 @@ class MultiCriticPPO(PPO):
         """Reward vectors for logging under ``critic="single"``: None when the env reports none."""
         if find_reward_vector(infos[0], self.reward_key) is None:
             return None
-        return reward_vectors_from_infos(infos, self.reward_key, int(self.n_critics))  # type: ignore[arg-type]
+        return reward_vectors_from_infos(infos, self.reward_key, self.n_critics)
 
     def _next_alive(self, info_alive: np.ndarray, dones: np.ndarray, env: VecEnv) -> np.ndarray:
         """The alive mask of the next observation: the reset info's for envs that just reset."""

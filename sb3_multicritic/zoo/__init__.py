@@ -5,6 +5,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from sb3_multicritic.common.type_aliases import CRITIC_MODES, RATIO_MODES
+
 # The repository's zoo_configs/ (editable installs), then the copy a regular install puts under sys.prefix.
 CONFIG_DIRS = (Path(__file__).resolve().parents[2] / "zoo_configs", Path(sys.prefix) / "zoo_configs")
 
@@ -99,7 +101,7 @@ def validate_config(path: str | Path, algo: str) -> dict[str, dict[str, Any]]:
                     f"{path}: {env_id}: {key}={value!r} has type {type(value).__name__}, expected {expected.__name__}"
                 )
         _check_callbacks(path, env_id, (entry or {}).get("callback"))
-        for key, allowed in (("critic", ("single", "hybrid", "multi")), ("ratio", ("joint", "per_agent", "per_dim"))):
+        for key, allowed in (("critic", CRITIC_MODES), ("ratio", RATIO_MODES)):
             if key in (entry or {}) and key in parameters and entry[key] not in allowed:
                 raise ValueError(f"{path}: {env_id}: {key}={entry[key]!r}, expected one of {allowed}")
     return entries
