@@ -20,6 +20,7 @@ from rich.table import Table
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_multicritic import MultiCriticPPO, MultiTaskEnv, similarity
+from sb3_multicritic.common.evaluation import evaluate
 
 # rl-zoo3's tuned PPO hyperparameters for Pendulum-v1.
 HYPERPARAMETERS = dict(
@@ -35,18 +36,9 @@ HYPERPARAMETERS = dict(
 )
 
 
-def evaluate(model: MultiCriticPPO, env_id: str, copies: int, episodes: int, seed: int) -> np.ndarray:
+def evaluate_copies(model: MultiCriticPPO, env_id: str, copies: int, episodes: int, seed: int) -> np.ndarray:
     """Per-copy returns of the deterministic policy, (episodes, copies)."""
-    env = MultiTaskEnv(env_id, n_copies=copies)
-    returns = np.zeros((episodes, copies))
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + 100 * episode)
-        done = False
-        while not done:
-            obs, _, terminated, truncated, info = env.step(model.predict(obs, deterministic=True)[0])
-            returns[episode] += info["reward_vector"]
-            done = terminated or truncated
-    return returns
+    return np.asarray(evaluate(model, MultiTaskEnv(env_id, n_copies=copies), episodes, seed=seed)["episode_returns"])
 
 
 def main() -> None:
@@ -68,7 +60,7 @@ def main() -> None:
             model = MultiCriticPPO("MlpPolicy", env, critic=critic, seed=seed, **HYPERPARAMETERS)
             start = time.perf_counter()
             model.learn(args.timesteps)
-            returns = evaluate(model, args.env_id, args.copies, args.episodes, seed=10_000 + seed)
+            returns = evaluate_copies(model, args.env_id, args.copies, args.episodes, seed=10_000 + seed)
             mean = returns.mean(axis=0)
             results[critic].append(
                 dict(

@@ -6,7 +6,8 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from quad_envs import MultiQuadNavEnv
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO, similarity
-from sb3_multicritic.evaluation import evaluate, main
+from sb3_multicritic.common.evaluation import evaluate, saved_env
+from sb3_multicritic.evaluation import main
 
 
 def test_metrics_are_those_of_the_episodes():
@@ -40,7 +41,7 @@ def test_command_on_a_fleet(tmp_path, capsys):
     )
     output = capsys.readouterr().out
     assert "at_target_rate" in output and "collision_rate" in output
-    with pytest.raises(SystemExit, match=r"m.zip was trained for observations .*\(30,\).*\(42,\).*pass the env arguments"):
+    with pytest.raises(ValueError, match=r"m.zip was trained for observations .*\(30,\).*\(42,\).*pass the env arguments"):
         main(
             [
                 str(tmp_path / "m.zip"),
@@ -82,3 +83,77 @@ class _FixedStarts:
 
     def step(self, action):
         return self.env.step(action)
+
+
+def test_a_grid_run_folder_gives_the_env_and_its_arguments(tmp_path, capsys):
+    import json
+
+    import quad_envs  # noqa: F401
+    from sb3_multicritic.replay import main as replay_main
+
+    kwargs = dict(observe_neighbors=1, episode_seconds=1.0)
+    env = make_vec_env(MultiQuadNavEnv, n_envs=1, env_kwargs=dict(n_drones=2, **kwargs))
+    MultiCriticPPO("MlpPolicy", env, n_steps=32, batch_size=32, n_epochs=1).learn(32).save(tmp_path / "model.zip")
+    config = dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=2, critic="multi", seed=0, env_kwargs=kwargs)
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    main([str(tmp_path / "model.zip"), "--episodes", "1"])  # no --env, no --env-kwargs: (15 + 6) x 2 observations
+    assert "at_target_rate" in capsys.readouterr().out
+    assert saved_env(tmp_path / "model.zip") == ("quad_envs/MultiQuadNav-v0", dict(n_drones=2, **kwargs))
+    replay_main([str(tmp_path / "model.zip"), "--png", str(tmp_path / "paths.png")])
+    assert (tmp_path / "paths.png").stat().st_size > 0
+    with pytest.raises(ValueError, match="pass --env"):
+        main([str(tmp_path / "elsewhere" / "model.zip")])
+
+
+def test_an_rl_zoo3_log_folder_gives_the_env_and_its_arguments(tmp_path, capsys):
+    from sb3_multicritic.zoo.__main__ import main as zoo_main
+
+    zoo_main(
+        [
+            "train",
+            "--algo",
+            "mcppo",
+            "--env",
+            "quad_envs/MultiQuadNav-v0",
+            "-n",
+            "128",
+            "-f",
+            str(tmp_path),
+            "--eval-freq",
+            "-1",
+        ]
+        + ["--env-kwargs", "n_drones:2", "episode_seconds:1.0"]  # rl_zoo3: these replace the entry's env_kwargs
+        + ["-params", "n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1", "callback:[]"]
+    )
+    (model,) = tmp_path.glob("mcppo/*/*.zip")
+    capsys.readouterr()
+    main([str(model), "--episodes", "1"])
+    assert "at_target_rate" in capsys.readouterr().out
+    env_id, env_kwargs = saved_env(model)
+    assert env_id == "quad_envs/MultiQuadNav-v0" and env_kwargs == dict(n_drones=2, episode_seconds=1.0)
+
+
+def test_saved_vec_normalize_statistics_normalize_the_observations(tmp_path, capsys):
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_multicritic.common.checkpoints import save_atomically
+    from sb3_multicritic.common.evaluation import load_model, vec_normalize_beside
+
+    train_env = VecNormalize(
+        make_vec_env(MultiAgentGoalEnv, n_envs=2, seed=0, env_kwargs=dict(step_size=0.3)), norm_reward=False
+    )
+    model = MultiCriticPPO("MlpPolicy", train_env, n_steps=64, batch_size=64, seed=0).learn(2048)
+    train_env.obs_rms.mean += 0.5  # statistics far from identity, so that using them or not shows
+    save_atomically(model, tmp_path / "model.zip")
+    loaded, statistics = load_model(tmp_path / "model.zip"), vec_normalize_beside(tmp_path / "model.zip")
+    assert statistics is not None and np.array_equal(statistics.obs_rms.mean, train_env.obs_rms.mean)
+    with_them = evaluate(loaded, MultiAgentGoalEnv(step_size=0.3), 5, seed=3, vec_normalize=statistics)
+    without = evaluate(loaded, MultiAgentGoalEnv(step_size=0.3), 5, seed=3)
+    assert with_them["aggregated_reward"] != pytest.approx(without["aggregated_reward"])
+    # as the training's own VecNormalize env (frozen statistics) plays the same episodes
+    reference = VecNormalize(make_vec_env(MultiAgentGoalEnv, n_envs=1, env_kwargs=dict(step_size=0.3)), norm_reward=False)
+    reference.obs_rms, reference.training = statistics.obs_rms, False
+    reference.seed(3)
+    mean, _ = evaluate_policy(loaded, reference, n_eval_episodes=1, deterministic=True)
+    assert sum(with_them["episode_returns"][0]) == pytest.approx(mean, rel=1e-5)

@@ -72,7 +72,7 @@ def test_the_navigation_entry_warm_start_avoids_collisions():
     import gymnasium as gym
 
     import quad_envs  # noqa: F401  (registers the env ids)
-    from sb3_multicritic.evaluation import evaluate
+    from sb3_multicritic.common.evaluation import evaluate
     from sb3_multicritic.experiments.grid import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
 
     env_id = "quad_envs/MultiQuadNav-v0"

@@ -453,7 +453,7 @@ def test_rotation_matrices_match_bullet():
 
 def test_potential_field_fleet_reaches_its_targets_without_collisions():
     """The scripted reference flies 4 drones to their targets; without its push, straight flights collide."""
-    from sb3_multicritic.evaluation import evaluate
+    from sb3_multicritic.common.evaluation import evaluate
 
     env = MultiQuadNavEnv(n_drones=4)
     scripted = evaluate(PotentialFieldPolicy(env), env, 20, seed=500_000)

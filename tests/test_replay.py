@@ -8,7 +8,8 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from quad_envs import MultiQuadNavEnv
 from sb3_multicritic import MultiCriticPPO
-from sb3_multicritic.replay import load_model, main
+from sb3_multicritic.common.evaluation import load_model
+from sb3_multicritic.replay import main
 
 
 @pytest.fixture(scope="module")
@@ -48,9 +49,9 @@ def test_replay_errors_name_the_file_and_what_is_expected(model_zip, tmp_path):
     (tmp_path / "notes.zip").write_text("not a zip")
     with pytest.raises(ValueError, match="notes.zip is not a model zip"):
         load_model(tmp_path / "notes.zip")
-    with pytest.raises(SystemExit, match=r"nav2.zip was trained for observations Box.*\(30,\).*but quad_envs/MultiQuadNav-v0"):
+    with pytest.raises(ValueError, match=r"nav2.zip was trained for observations Box.*\(30,\).*but quad_envs/MultiQuadNav-v0"):
         main([str(model_zip), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones:3"])
-    with pytest.raises(SystemExit, match="--env-kwargs expects key:value pairs"):
+    with pytest.raises(ValueError, match="--env-kwargs expects key:value pairs"):
         main([str(model_zip), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones"])
 
 

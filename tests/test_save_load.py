@@ -49,6 +49,18 @@ def test_save_load_predicts_the_same_and_restores_arguments(tmp_path, critic, ra
     assert loaded.num_timesteps == model.num_timesteps + 64
 
 
+@pytest.mark.parametrize("critic", ["single", "multi"])
+def test_a_zip_of_an_earlier_release_loads_and_trains(tmp_path, critic):
+    """Earlier releases saved the buffer's sizes as n_critics (values per state) and n_agents (alive columns)."""
+    model = MultiCriticPPO("MlpPolicy", _env(), critic=critic, n_steps=16, batch_size=32, n_epochs=1, seed=0)
+    model.rollout_buffer_kwargs = {"n_critics": model.n_value_outputs, "n_agents": 3, "n_log_probs": 1}
+    model.save(tmp_path / "old")
+    loaded = MultiCriticPPO.load(tmp_path / "old", env=_env())
+    buffer = loaded.rollout_buffer
+    assert (buffer.n_values, buffer.n_critics) == (1 if critic == "single" else 3, 3) and loaded.n_critics == 3
+    loaded.learn(32)
+
+
 def test_learn_continues_without_reset():
     model = MultiCriticPPO("MlpPolicy", _env(), n_steps=16, batch_size=32, n_epochs=1, seed=0)
     model.learn(64)

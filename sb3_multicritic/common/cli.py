@@ -49,3 +49,16 @@ def command_line(argv: list[str]) -> str:
     spec = getattr(sys.modules.get("__main__"), "__spec__", None)
     program = f"python -m {spec.name.removesuffix('.__main__')}" if spec is not None else Path(sys.argv[0]).name
     return " ".join([program, *map(shlex.quote, argv)])
+
+
+def parse_key_values(items: list[str], flag: str = "--env-kwargs") -> dict:
+    """``["n_drones:8", "wind:gusts"]`` to ``{"n_drones": 8, "wind": "gusts"}`` (values read as YAML)."""
+    import yaml
+
+    pairs = {}
+    for item in items:
+        if ":" not in item:
+            raise ValueError(f"{flag} expects key:value pairs, got {item!r}")
+        key, value = item.split(":", 1)
+        pairs[key] = yaml.safe_load(value)
+    return pairs

@@ -329,9 +329,9 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
         save_atomically,
         train_with_checkpoints,
     )
+    from sb3_multicritic.common.evaluation import evaluate
     from sb3_multicritic.common.runtime import configure_cpu_training
     from sb3_multicritic.common.vec_env import make_env, make_vec_env_from_id
-    from sb3_multicritic.evaluation import evaluate
 
     configure_cpu_training()
     started = time.perf_counter()

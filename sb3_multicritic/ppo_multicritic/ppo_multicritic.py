@@ -231,8 +231,9 @@ class MultiCriticPPO(PPO):
                 f"rollout_buffer_class must be a MultiCriticRolloutBuffer subclass, got {self.rollout_buffer_class.__name__}"
             )
         n_log_probs = {"joint": 1, "per_agent": self.n_critics, "per_dim": self._n_dims}[self.ratio]
+        ours = ("n_values", "n_critics", "n_log_probs", "n_agents")  # n_agents: the name in zips of earlier releases
         self.rollout_buffer_kwargs = {
-            **self.rollout_buffer_kwargs,
+            **{key: value for key, value in self.rollout_buffer_kwargs.items() if key not in ours},
             "n_values": self.n_value_outputs,
             "n_critics": self.n_critics,
             "n_log_probs": n_log_probs,

@@ -1,0 +1,212 @@
+"""
+The one episode loop of our tools: :func:`evaluate` (SB3's ``evaluate_policy`` with per-component returns,
+similarity and rates of info keys), and reading what a training left beside its zip (the algorithm, the
+VecNormalize statistics, the env id and env arguments of an rl_zoo3 log folder or a grid run folder).
+"""
+
+import json
+import pickle
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_multicritic.common.metrics import similarity
+
+#: MO-Gymnasium's info key of the reward vector (its ``LinearReward`` wrapper), read when ``reward_key`` is absent.
+MO_GYMNASIUM_KEY = "vector_reward"
+
+
+def reward_vector(reward: Any, info: dict[str, Any], reward_key: str = "reward_vector") -> np.ndarray:
+    """A step's reward vector: ``info[reward_key]``, else MO-Gymnasium's ``info["vector_reward"]``, else the reward."""
+    value = info.get(reward_key, info.get(MO_GYMNASIUM_KEY, reward))
+    return np.atleast_1d(np.asarray(value, dtype=np.float64)).ravel()
+
+
+def evaluate(
+    model: Any,
+    env: gym.Env,
+    episodes: int,
+    seed: int | None = 0,
+    deterministic: bool = True,
+    reward_key: str | None = None,
+    vec_normalize: VecNormalize | None = None,
+    callback: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """
+    Play ``episodes`` episodes of ``model`` (anything with SB3's ``predict``) on ``env`` (reset seeds ``seed``,
+    ``seed + 1``, ...; None: unseeded).
+
+    :param reward_key: info key of the reward vector (default: the model's ``reward_key``, else ``"reward_vector"``;
+        MO-Gymnasium's ``"vector_reward"`` and the scalar reward are the fallbacks)
+    :param vec_normalize: the training's VecNormalize statistics: observations are normalized with them
+    :param callback: called after every reset (``step`` 0, ``reward`` and ``vector`` None) and every step with a dict
+        of ``episode``, ``step``, ``obs``, ``reward``, ``vector``, ``info``, ``done``
+    :return: ``per_agent_return`` (mean over episodes), ``aggregated_reward``, ``similarity``, ``success_rate``
+        (``info["is_success"]`` at the end), ``collision_rate`` (episodes with any ``info["collided"]``),
+        ``at_target_rate`` (mean of ``info["at_target"]`` at the end), ``closest_approach`` (the smallest distance
+        between two alive drones in an episode, from ``info["positions"]``, mean over episodes; NaN without them),
+        ``episode_returns``, ``mean_length``, ``last_info``
+    """
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    reward_key = reward_key or getattr(model, "reward_key", None) or "reward_vector"
+    if vec_normalize is not None:
+        vec_normalize.training = False
+    returns, successes, collisions, at_target, lengths, closest = [], [], [], [], [], []
+    info: dict[str, Any] = {}
+    for episode in range(episodes):
+        obs, info = env.reset(seed=None if seed is None else seed + episode)
+        total, collided, done, length, nearest = None, False, False, 0, np.inf
+        if callback is not None:
+            callback(dict(episode=episode, step=0, obs=obs, reward=None, vector=None, info=info, done=False))
+        while not done:
+            seen = obs if vec_normalize is None else vec_normalize.normalize_obs(obs)
+            obs, reward, terminated, truncated, info = env.step(model.predict(seen, deterministic=deterministic)[0])
+            vector = reward_vector(reward, info, reward_key)
+            total = vector if total is None else total + vector
+            collided |= bool(np.any(info.get("collided", False)))
+            nearest = min(nearest, _closest_pair(info))
+            length += 1
+            done = terminated or truncated
+            if callback is not None:
+                callback(dict(episode=episode, step=length, obs=obs, reward=reward, vector=vector, info=info, done=done))
+        returns.append(total)
+        successes.append(bool(info.get("is_success", False)))
+        collisions.append(collided)
+        at_target.append(float(np.mean(info["at_target"])) if "at_target" in info else float("nan"))
+        lengths.append(length)
+        closest.append(nearest if np.isfinite(nearest) else np.nan)
+    mean_returns = np.mean(returns, axis=0)
+    return dict(
+        per_agent_return=mean_returns.tolist(),
+        aggregated_reward=float(mean_returns.sum()),
+        similarity=similarity(mean_returns),
+        success_rate=float(np.mean(successes)),
+        collision_rate=float(np.mean(collisions)),
+        at_target_rate=float(np.mean(at_target)),
+        closest_approach=float(np.mean(closest)),
+        mean_length=float(np.mean(lengths)),
+        episode_returns=[r.tolist() for r in returns],
+        last_info=info,
+    )
+
+
+def _closest_pair(info: dict[str, Any]) -> float:
+    """The smallest distance between two alive drones of one step (inf without positions or with one drone)."""
+    if "positions" not in info:
+        return np.inf
+    positions = np.asarray(info["positions"], dtype=np.float64)
+    positions = positions[np.broadcast_to(np.asarray(info.get("alive", True), dtype=bool), (len(positions),))]
+    if len(positions) < 2:
+        return np.inf
+    rows, cols = np.triu_indices(len(positions), k=1)
+    return float(np.linalg.norm(positions[rows] - positions[cols], axis=1).min())
+
+
+def load_model(path: str | Path) -> BaseAlgorithm:
+    """
+    Load a zip saved by :class:`~sb3_multicritic.MultiCriticPPO` or SB3's PPO; the class is read from the zip's saved
+    data (MultiCriticPPO saves its ``critic`` and ``reward_key``).
+
+    :raises FileNotFoundError: no file at ``path``
+    :raises ValueError: naming the file, when it is no zip saved by Stable-Baselines3
+    """
+    from stable_baselines3 import PPO
+
+    from sb3_multicritic import MultiCriticPPO
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"No model file at {path}")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path} is not a model zip saved by Stable-Baselines3 (not a zip file)")
+    with zipfile.ZipFile(path) as archive:
+        if "data" not in archive.namelist():
+            raise ValueError(f"{path} is not a model zip saved by Stable-Baselines3 (no 'data' entry)")
+        try:
+            data = json.loads(archive.read("data"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
+            raise ValueError(f"{path}: its 'data' entry is not the JSON Stable-Baselines3 writes ({error})") from None
+    algo = MultiCriticPPO if isinstance(data, dict) and {"critic", "reward_key"} <= data.keys() else PPO
+    return algo.load(path)
+
+
+def vec_normalize_beside(model_path: str | Path) -> VecNormalize | None:
+    """
+    The VecNormalize statistics saved with a zip, if any: ``<name>_vecnormalize.pkl`` beside it (our atomic saves) or
+    ``<folder>/<env>/vecnormalize.pkl`` (an rl_zoo3 log folder), without an env (:meth:`VecNormalize.normalize_obs`).
+    """
+    from sb3_multicritic.common.checkpoints import vecnormalize_path
+
+    model_path = Path(model_path)
+    for candidate in (vecnormalize_path(model_path), model_path.parent / model_path.stem / "vecnormalize.pkl"):
+        if candidate.is_file():
+            with open(candidate, "rb") as file:
+                statistics = pickle.load(file)
+            statistics.training = False
+            return statistics
+    return None
+
+
+def saved_env(model_path: str | Path) -> tuple[str, dict[str, Any]] | None:
+    """
+    The env id and env arguments a zip was trained with, from its folder: a grid run folder (``config.json``) or an
+    rl_zoo3 log folder (``<env>/config.yml`` and ``<env>/args.yml``: the entry's ``env_kwargs`` updated with those of
+    the command line); None when the folder holds neither.
+    """
+    import yaml
+
+    folder = Path(model_path).parent
+    grid_config = folder / "config.json"
+    if grid_config.is_file():
+        config = json.loads(grid_config.read_text())
+        if "env_id" in config:
+            return config["env_id"], {**config.get("env_kwargs", {}), "n_drones": config["n_drones"]}
+    zoo_folder = folder / Path(model_path).stem
+    if (zoo_folder / "args.yml").is_file():
+        with open(zoo_folder / "args.yml") as file:
+            args = yaml.load(file, Loader=yaml.UnsafeLoader)  # rl_zoo3 writes an OrderedDict
+        env_kwargs: dict[str, Any] = {}
+        if (zoo_folder / "config.yml").is_file():
+            with open(zoo_folder / "config.yml") as file:
+                env_kwargs.update(dict(yaml.load(file, Loader=yaml.UnsafeLoader)).get("env_kwargs") or {})
+        env_kwargs.update(args.get("env_kwargs") or {})
+        return str(args["env"]), env_kwargs
+    return None
+
+
+def require_matching_spaces(model: BaseAlgorithm, env: gym.Env, model_path: Path, env_id: str, env_kwargs: dict) -> None:
+    """
+    :raises ValueError: naming both sides when the model was trained on other observation or action spaces (an env
+        built with other arguments, e.g. another ``n_drones`` or ``observe_neighbors``)
+    """
+    if model.observation_space != env.observation_space or model.action_space != env.action_space:
+        raise ValueError(
+            f"{model_path} was trained for observations {model.observation_space} and actions {model.action_space}, "
+            f"but {env_id} with {env_kwargs} has {env.observation_space} and {env.action_space}: "
+            "pass the env arguments it was trained with (--env-kwargs, e.g. n_drones:8 observe_neighbors:3)"
+        )
+
+
+def env_of(model_path: str | Path, env_id: str | None, env_kwargs: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    """
+    The env to play a zip on: ``env_id`` (default: the one its folder saved, :func:`saved_env`) with the arguments
+    its folder saved for that id, updated with ``env_kwargs``.
+
+    :raises ValueError: when no ``env_id`` is given and the folder saved none
+    """
+    saved = saved_env(model_path)
+    if env_id is None:
+        if saved is None:
+            raise ValueError(
+                f"{model_path}: pass --env (its folder holds neither a grid run's config.json nor an rl_zoo3 log's "
+                f"{Path(model_path).stem}/args.yml to read the env from)"
+            )
+        env_id = saved[0]
+    return env_id, {**(saved[1] if saved is not None and saved[0] == env_id else {}), **env_kwargs}
