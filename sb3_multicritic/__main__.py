@@ -24,15 +24,18 @@ from sb3_multicritic.common.callbacks import (
 from sb3_multicritic.common.checkpoints import (
     attempt_logger,
     discard_checkpoint,
+    remove_temporary_files,
     save_atomically,
     train_with_checkpoints,
 )
 from sb3_multicritic.common.cli import add_debug_flag, run_command
+from sb3_multicritic.common.evaluation import vec_normalize_beside
 from sb3_multicritic.common.runtime import configure_cpu_training
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
 from sb3_multicritic.common.vec_env import make_vec_env_from_id
 from sb3_multicritic.experiments.grid import (
     pop_callbacks,
+    wrap_normalize,
     zoo_env_kwargs,
     zoo_hyperparams,
 )
@@ -88,6 +91,8 @@ def main(argv: list[str] | None = None) -> None:
         seed=args.seed,
     )
     output = args.output
+    if output.is_dir():
+        remove_temporary_files(output)  # what a killed earlier run left half-written
     kept = _complete_model(output, settings, force=args.force, error=parser.error)
     if kept is not None:
         console.print(f"{output / 'model.zip'} is complete for these settings: kept (--force retrains)")
@@ -101,7 +106,14 @@ def main(argv: list[str] | None = None) -> None:
         title=f"{ENV_ID}, {args.n_drones} drones",
     )
     replay_env = gym.make(ENV_ID, render_mode="rgb_array", render_size=(320, 240), **env_kwargs)
-    episode = replay(model, replay_env, gif=output / "replay.gif", png=output / "trajectories.png", seed=args.seed + 1000)
+    episode = replay(
+        model,
+        replay_env,
+        gif=output / "replay.gif",
+        png=output / "trajectories.png",
+        seed=args.seed + 1000,
+        vec_normalize=vec_normalize_beside(output / "model.zip"),
+    )
     at_target, collided = episode["info"]["at_target"], bool(episode["info"]["collided"].any())
 
     table = Table(title=f"Replay of {output / 'model.zip'} ({episode['steps']} steps)")
@@ -146,7 +158,9 @@ def _train(
     restart: bool,
 ) -> MultiCriticPPO:
     """Train (or resume from the checkpoint) to ``settings["timesteps"]``; save ``model.zip``, then ``model.json``."""
-    env = make_vec_env_from_id(ENV_ID, settings["n_envs"], settings["seed"], env_kwargs, vectorization_mode)
+    env = wrap_normalize(
+        make_vec_env_from_id(ENV_ID, settings["n_envs"], settings["seed"], env_kwargs, vectorization_mode), hyperparams
+    )
     console.print(
         f"Training MultiCriticPPO(critic={settings['critic']!r}) on {ENV_ID} with {settings['n_drones']} drones, "
         f"{settings['timesteps']:,} steps, zoo_configs/mcppo.yml: {hyperparams}, env {env_kwargs}"

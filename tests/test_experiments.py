@@ -236,3 +236,56 @@ def test_grid_command_refuses_counts_below_one_before_any_work(tmp_path, capsys,
     assert exit_info.value.code == 2
     assert capsys.readouterr().err.strip().splitlines()[-1].endswith(message)
     assert not (tmp_path / "grid").exists()
+
+
+def _shipped_entry_with(tmp_path, monkeypatch, **keys):
+    """The shipped navigation entry plus ``keys``, as the config the grid and the main command read."""
+    import yaml
+
+    import sb3_multicritic.zoo
+
+    entries = yaml.safe_load(sb3_multicritic.zoo.default_config("mcppo").read_text())
+    entries["quad_envs/MultiQuadNav-v0"].update(keys)
+    config = tmp_path / "mcppo.yml"
+    config.write_text(yaml.safe_dump(entries))
+    monkeypatch.setattr(sb3_multicritic.zoo, "default_config", lambda algo: config)
+
+
+def test_a_normalize_entry_trains_and_is_evaluated_with_vec_normalize(tmp_path, monkeypatch):
+    from sb3_multicritic import MultiCriticPPO
+    from sb3_multicritic.common.evaluation import evaluate, vec_normalize_beside
+    from sb3_multicritic.common.vec_env import make_env
+    from sb3_multicritic.experiments.grid import zoo_hyperparams
+
+    _shipped_entry_with(tmp_path, monkeypatch, normalize="dict(norm_obs=True, norm_reward=False)")
+    hyperparams = {**zoo_hyperparams("quad_envs/MultiQuadNav-v0"), **HYPERPARAMS, "callback": []}
+    assert hyperparams["normalize"] == dict(norm_obs=True, norm_reward=False)
+    (spec,) = grid("quad_envs/MultiQuadNav-v0", [2], ["multi"], 1, 256, hyperparams=hyperparams, eval_episodes=2)
+    assert run_grid([spec], tmp_path / "root", workers=1)[0]["status"] == "done"
+    folder = tmp_path / "root" / spec.name
+    statistics = vec_normalize_beside(folder / "model.zip")
+    assert statistics is not None and statistics.obs_rms.count > 256  # updated by the training's observations
+    model, metrics = MultiCriticPPO.load(folder / "model.zip"), json.loads((folder / "metrics.json").read_text())
+    env = make_env(spec.env_id, {**spec.env_kwargs, "n_drones": 2}).unwrapped
+    seed = 1_000_000 + 1000 * spec.seed
+    again = evaluate(model, env, 2, seed=seed, vec_normalize=statistics)
+    assert again["episode_returns"] == metrics["episode_returns"]  # the grid evaluated with the saved statistics
+    assert evaluate(model, env, 2, seed=seed)["episode_returns"] != metrics["episode_returns"]
+
+
+def test_the_main_command_trains_a_normalize_entry_with_vec_normalize(tmp_path, monkeypatch):
+    from sb3_multicritic.__main__ import main
+
+    _shipped_entry_with(tmp_path, monkeypatch, normalize="dict(norm_obs=True, norm_reward=False)")
+    output = tmp_path / "out"
+    main(["--timesteps", "256", "--n-envs", "1", "--n-drones", "2", "--expert-steps", "64", "--output", str(output)])
+    assert (output / "model_vecnormalize.pkl").is_file() and (output / "replay.gif").is_file()
+
+
+@pytest.mark.parametrize("key, value", [("frame_stack", 2), ("env_wrapper", "gymnasium.wrappers.FlattenObservation")])
+def test_keys_only_the_launcher_applies_are_refused_not_dropped(tmp_path, monkeypatch, key, value):
+    from sb3_multicritic.experiments.grid import zoo_hyperparams
+
+    _shipped_entry_with(tmp_path, monkeypatch, **{key: value})
+    with pytest.raises(ValueError, match=f"{key} is applied by the zoo launcher"):
+        zoo_hyperparams("quad_envs/MultiQuadNav-v0")

@@ -26,6 +26,7 @@ from sb3_multicritic.common.type_aliases import CRITIC_MODES
 
 if TYPE_CHECKING:
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecEnv
 
 #: ``quick`` fits the 2-core development machine in about an hour; ``paper`` is the paper's grid, for a cluster.
 PROFILES: dict[str, dict[str, Any]] = {
@@ -46,6 +47,8 @@ PROFILES: dict[str, dict[str, Any]] = {
 }
 #: rl_zoo3 keys of a zoo_configs entry that are not MultiCriticPPO arguments.
 _ZOO_ONLY = ("n_envs", "n_timesteps", "policy", "env_kwargs", "normalize", "callback", "vectorization_mode")
+#: rl_zoo3 keys the grid and ``python -m sb3_multicritic`` do not apply (the zoo launcher does): refused, not dropped.
+_NOT_APPLIED = ("env_wrapper", "frame_stack", "vec_env_wrapper", "monitor_kwargs", "normalize_kwargs")
 
 
 @dataclass(frozen=True)
@@ -112,22 +115,30 @@ def _zoo_entry(env_id: str) -> tuple[Path | None, dict[str, Any]]:
 def zoo_hyperparams(env_id: str) -> dict[str, Any]:
     """
     The MultiCriticPPO arguments of the env's entry in the shipped ``zoo_configs/mcppo.yml`` (empty if none),
-    ``n_envs``, ``vectorization_mode`` (see :func:`~sb3_multicritic.common.vec_env.make_vec_env_from_id`) and
-    ``callback`` kept (see :func:`pop_callbacks`). As in rl_zoo3, a ``policy_kwargs`` string is
-    evaluated as a Python expression and ``"lin_<value>"`` for ``learning_rate``, ``clip_range`` or
-    ``clip_range_vf`` decays linearly from value to 0.
+    ``n_envs``, ``vectorization_mode`` (see :func:`~sb3_multicritic.common.vec_env.make_vec_env_from_id`),
+    ``normalize`` (see :func:`wrap_normalize`) and ``callback`` kept (see :func:`pop_callbacks`); the rl_zoo3 keys
+    that only the launcher applies (``env_wrapper``, ``frame_stack``, ...) are refused. As in rl_zoo3, a
+    ``policy_kwargs`` or ``normalize`` string is evaluated as a Python expression and ``"lin_<value>"`` for
+    ``learning_rate``, ``clip_range`` or ``clip_range_vf`` decays linearly from value to 0.
     """
     import torch as th
     from stable_baselines3.common.utils import LinearSchedule
 
     path, entry = _zoo_entry(env_id)
+    refused = sorted(set(entry) & set(_NOT_APPLIED))
+    if refused:
+        raise ValueError(
+            f"{path}: {env_id}: {', '.join(refused)} is applied by the zoo launcher (python -m sb3_multicritic.zoo) only, "
+            "not by the grid or python -m sb3_multicritic: remove it from the entry or train with the launcher"
+        )
     hyperparams = {
         key: value
         for key, value in entry.items()
-        if key in ("n_envs", "callback", "vectorization_mode") or key not in _ZOO_ONLY and key != "critic"
+        if key in ("n_envs", "callback", "vectorization_mode", "normalize") or key not in _ZOO_ONLY and key != "critic"
     }
-    if isinstance(hyperparams.get("policy_kwargs"), str):
-        hyperparams["policy_kwargs"] = eval(hyperparams["policy_kwargs"], {"__builtins__": {}}, {"dict": dict, "nn": th.nn})
+    for key in ("policy_kwargs", "normalize"):  # Python expressions in rl_zoo3's format
+        if isinstance(hyperparams.get(key), str):
+            hyperparams[key] = eval(hyperparams[key], {"__builtins__": {}}, {"dict": dict, "nn": th.nn})
     for key in ("learning_rate", "clip_range", "clip_range_vf"):
         value = hyperparams.get(key)
         if isinstance(value, str):
@@ -145,6 +156,20 @@ def pop_callbacks(hyperparams: dict[str, Any]) -> list["BaseCallback"]:
     from rl_zoo3.utils import get_callback_list
 
     return get_callback_list({"callback": hyperparams.pop("callback", None)})
+
+
+def wrap_normalize(env: "VecEnv", hyperparams: dict[str, Any]) -> "VecEnv":
+    """
+    Remove the ``normalize`` key of a zoo_configs entry from ``hyperparams`` and apply it as rl_zoo3 does:
+    ``true`` is ``VecNormalize(env)``, a dict (or its Python expression) the VecNormalize arguments; false or absent
+    leaves ``env`` as it is.
+    """
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    normalize = hyperparams.pop("normalize", False)
+    if not normalize:
+        return env
+    return VecNormalize(env, **(normalize if isinstance(normalize, dict) else {}))
 
 
 def zoo_env_kwargs(env_id: str) -> dict[str, Any]:
@@ -341,7 +366,7 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     vectorization_mode = hyperparams.pop("vectorization_mode", "sync")
     callbacks = [InfoRatesCallback(), *pop_callbacks(hyperparams)]
     env_kwargs = {**spec.env_kwargs, "n_drones": spec.n_drones}
-    env = make_vec_env_from_id(spec.env_id, n_envs, spec.seed, env_kwargs, vectorization_mode)
+    env = wrap_normalize(make_vec_env_from_id(spec.env_id, n_envs, spec.seed, env_kwargs, vectorization_mode), hyperparams)
     logger = attempt_logger(folder)
     model_kwargs = dict(policy="MlpPolicy", critic=spec.critic, seed=spec.seed, **hyperparams)
     save_freq = max(spec.timesteps // 10, 1)
@@ -359,7 +384,10 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     env.close()
 
     eval_env = make_env(spec.env_id, env_kwargs).unwrapped
-    metrics = evaluate(model, eval_env, spec.eval_episodes, seed=1_000_000 + 1000 * spec.seed)
+    metrics = evaluate(
+        model, eval_env, spec.eval_episodes, seed=1_000_000 + 1000 * spec.seed, vec_normalize=model.get_vec_normalize_env()
+    )
+    metrics.pop("last_info")
     eval_env.close()
     rollout = model.n_steps * model.n_envs
     return dict(
