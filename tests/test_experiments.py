@@ -289,3 +289,14 @@ def test_keys_only_the_launcher_applies_are_refused_not_dropped(tmp_path, monkey
     _shipped_entry_with(tmp_path, monkeypatch, **{key: value})
     with pytest.raises(ValueError, match=f"{key} is applied by the zoo launcher"):
         zoo_hyperparams("quad_envs/MultiQuadNav-v0")
+
+
+def test_a_grid_takes_its_defaults_from_another_hyperparameter_file(tmp_path):
+    from pathlib import Path
+
+    scratch = Path(__file__).resolve().parents[1] / "zoo_configs" / "mcppo_from_scratch.yml"
+    (spec,) = grid("quad_envs/MultiQuadNav-v0", [2], ["single"], 1, 100, config=scratch)
+    assert spec.hyperparams["bound_coef"] == 0.1 and "callback" not in spec.hyperparams
+    assert spec.env_kwargs["swap_probability"] == 0.5 and spec.env_kwargs["collision_mode"] == "remove"
+    with pytest.raises(FileNotFoundError, match="No hyperparameter file at"):
+        grid("quad_envs/MultiQuadNav-v0", [2], ["single"], 1, 100, config=tmp_path / "missing.yml")

@@ -10,14 +10,19 @@ from sb3_multicritic.zoo import default_config
 from sb3_multicritic.zoo.__main__ import main
 
 CONFIGS = Path(__file__).resolve().parents[1] / "zoo_configs"
-ENTRIES = [(path.stem, env_id) for path in sorted(CONFIGS.glob("*.yml")) for env_id in yaml.safe_load(path.read_text())]
+#: (file, algorithm, env id): zoo_configs/<algo>.yml and its variants zoo_configs/<algo>_<variant>.yml
+ENTRIES = [
+    (path.stem, path.stem.split("_")[0], env_id)
+    for path in sorted(CONFIGS.glob("*.yml"))
+    for env_id in yaml.safe_load(path.read_text())
+]
 # A few hundred steps: the entry's own keys, with a small rollout.
 SMALL = ["-params", "n_envs:2", "n_steps:128", "batch_size:64", "n_epochs:2"]
 
 
-@pytest.mark.parametrize(("algo", "env_id"), ENTRIES, ids=[f"{algo}-{env_id}" for algo, env_id in ENTRIES])
-def test_every_config_entry_builds_and_trains(tmp_path, algo, env_id):
-    callbacks = yaml.safe_load((CONFIGS / f"{algo}.yml").read_text())[env_id].get("callback")
+@pytest.mark.parametrize(("config", "algo", "env_id"), ENTRIES, ids=[f"{config}-{env_id}" for config, _, env_id in ENTRIES])
+def test_every_config_entry_builds_and_trains(tmp_path, config, algo, env_id):
+    callbacks = yaml.safe_load((CONFIGS / f"{config}.yml").read_text())[env_id].get("callback")
     if callbacks:  # the entry's own callbacks, a warm start cut to a few steps
         small = [
             {name: {**kwargs, "expert_steps": 64, "n_epochs": 2}} if "BehaviorCloning" in name else {name: kwargs}
@@ -40,6 +45,8 @@ def test_every_config_entry_builds_and_trains(tmp_path, algo, env_id):
             "-1",
             "--seed",
             "0",
+            "--conf-file",
+            str(CONFIGS / f"{config}.yml"),
             *SMALL,
             *(callbacks or []),
         ]

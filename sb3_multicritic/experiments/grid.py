@@ -81,6 +81,7 @@ def grid(
     eval_episodes: int = 10,
     env_kwargs: dict[str, Any] | None = None,
     from_scratch: bool = False,
+    config: str | Path | None = None,
 ) -> list[RunSpec]:
     """
     Every (n, critic, seed) run, seeds first so that an interrupted grid has comparable cells done.
@@ -89,11 +90,12 @@ def grid(
         ``zoo_configs/mcppo.yml``
     :param env_kwargs: env arguments besides ``n_drones``; default: that entry's ``env_kwargs``
     :param from_scratch: drop the ``callback`` key (the navigation entry's warm start by behavior cloning)
+    :param config: the hyperparameter file of the defaults (e.g. ``zoo_configs/mcppo_from_scratch.yml``)
     """
-    hyperparams = zoo_hyperparams(env_id) if hyperparams is None else hyperparams
+    hyperparams = zoo_hyperparams(env_id, config) if hyperparams is None else hyperparams
     if from_scratch:
         hyperparams = {key: value for key, value in hyperparams.items() if key != "callback"}
-    env_kwargs = zoo_env_kwargs(env_id) if env_kwargs is None else env_kwargs
+    env_kwargs = zoo_env_kwargs(env_id, config) if env_kwargs is None else env_kwargs
     return [
         RunSpec(env_id, n, critic, seed, int(timesteps), hyperparams, eval_episodes, env_kwargs)
         for seed in range(seeds)
@@ -102,19 +104,27 @@ def grid(
     ]
 
 
-def _zoo_entry(env_id: str) -> tuple[Path | None, dict[str, Any]]:
-    """The shipped ``zoo_configs/mcppo.yml`` (None if missing) and the env's entry in it (empty if none)."""
+def _zoo_entry(env_id: str, config: str | Path | None = None) -> tuple[Path | None, dict[str, Any]]:
+    """
+    The hyperparameter file (``config``, default the shipped ``zoo_configs/mcppo.yml``; None if missing) and the env's
+    entry in it (empty if none).
+
+    :raises FileNotFoundError: when ``config`` is given and is no file
+    """
     import yaml
 
     from sb3_multicritic.zoo import default_config
 
-    path = default_config("mcppo")
+    if config is not None and not Path(config).is_file():
+        raise FileNotFoundError(f"No hyperparameter file at {config}")
+    path = Path(config) if config is not None else default_config("mcppo")
     return path, (yaml.safe_load(path.read_text()) or {}).get(env_id, {}) if path else {}
 
 
-def zoo_hyperparams(env_id: str) -> dict[str, Any]:
+def zoo_hyperparams(env_id: str, config: str | Path | None = None) -> dict[str, Any]:
     """
-    The MultiCriticPPO arguments of the env's entry in the shipped ``zoo_configs/mcppo.yml`` (empty if none),
+    The MultiCriticPPO arguments of the env's entry in ``config`` (default: the shipped ``zoo_configs/mcppo.yml``;
+    empty if none),
     ``n_envs``, ``vectorization_mode`` (see :func:`~sb3_multicritic.common.vec_env.make_vec_env_from_id`),
     ``normalize`` (see :func:`wrap_normalize`) and ``callback`` kept (see :func:`pop_callbacks`); the rl_zoo3 keys
     that only the launcher applies (``env_wrapper``, ``frame_stack``, ...) are refused. As in rl_zoo3, a
@@ -124,7 +134,7 @@ def zoo_hyperparams(env_id: str) -> dict[str, Any]:
     import torch as th
     from stable_baselines3.common.utils import LinearSchedule
 
-    path, entry = _zoo_entry(env_id)
+    path, entry = _zoo_entry(env_id, config)
     refused = sorted(set(entry) & set(_NOT_APPLIED))
     if refused:
         raise ValueError(
@@ -172,9 +182,9 @@ def wrap_normalize(env: "VecEnv", hyperparams: dict[str, Any]) -> "VecEnv":
     return VecNormalize(env, **(normalize if isinstance(normalize, dict) else {}))
 
 
-def zoo_env_kwargs(env_id: str) -> dict[str, Any]:
-    """The ``env_kwargs`` of the env's entry in the shipped ``zoo_configs/mcppo.yml`` (empty if none)."""
-    return dict(_zoo_entry(env_id)[1].get("env_kwargs") or {})
+def zoo_env_kwargs(env_id: str, config: str | Path | None = None) -> dict[str, Any]:
+    """The ``env_kwargs`` of the env's entry in ``config`` (default: the shipped ``zoo_configs/mcppo.yml``)."""
+    return dict(_zoo_entry(env_id, config)[1].get("env_kwargs") or {})
 
 
 def _write_json(path: Path, data: Any) -> None:

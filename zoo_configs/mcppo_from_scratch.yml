@@ -1,0 +1,33 @@
+# MultiCriticPPO learning the fleets from scratch: no expert, no cloning, no scripted action anywhere.
+# Train:    python -m sb3_multicritic.zoo train --algo mcppo --env quad_envs/MultiQuadNav-v0 --conf-file zoo_configs/mcppo_from_scratch.yml
+# Grid:     python -m sb3_multicritic.experiments run --conf-file zoo_configs/mcppo_from_scratch.yml --root results/scratch
+# The same recipe serves every critic mode (critic single / hybrid / multi is the only change in the grid) and every
+# fleet size (n_drones through --env-kwargs or the grid).
+#
+# 4-drone navigation on the batched env, evaluated on the Bullet env (python -m sb3_multicritic.evaluation MODEL --env
+# quad_envs/MultiQuadNav-v0 --env-kwargs n_drones:4 observe_neighbors:3 --episodes 100): a shared actor over the
+# drones' slots, collision_mode remove while training, the bound loss (without it 15-20% of the action means leave
+# [-1, 1] and the policy settles on straight flights), half the training episodes head-on (swap_probability).
+# Measured (seed 0, one core, about 5,500 training steps/s): 90.0% of drones at target / 10% of episodes with a
+# collision at 5M steps, 91.0% / 9% at 6M, 89.7% / 9% at 7M, 93.8% / 12% at 8M: the at-target bar (90%) is met, the
+# collision bar (5%) is not yet. Every variant measured: docs/results/from_scratch_runs.json.
+quad_envs/MultiQuadNav-v0:
+  n_envs: 64
+  n_timesteps: !!float 6e6
+  vectorization_mode: vector_entry_point
+  policy: 'MlpPolicy'
+  policy_kwargs: "dict(shared_actor=True, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+  env_kwargs:
+    observe_neighbors: 3
+    proximity_horizon: 0.6
+    proximity_penalty: 2.0
+    collision_mode: remove
+    swap_probability: 0.5
+  n_steps: 128
+  batch_size: 2048
+  gamma: 0.99
+  gae_lambda: 0.95
+  n_epochs: 5
+  learning_rate: !!float 3e-4
+  bound_coef: 0.1
+  critic: multi
