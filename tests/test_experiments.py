@@ -297,6 +297,6 @@ def test_a_grid_takes_its_defaults_from_another_hyperparameter_file(tmp_path):
     scratch = Path(__file__).resolve().parents[1] / "zoo_configs" / "mcppo_from_scratch.yml"
     (spec,) = grid("quad_envs/MultiQuadNav-v0", [2], ["single"], 1, 100, config=scratch)
     assert spec.hyperparams["bound_coef"] == 0.1 and "callback" not in spec.hyperparams
-    assert spec.env_kwargs["swap_probability"] == 0.5 and spec.env_kwargs["collision_mode"] == "remove"
+    assert spec.env_kwargs["swap_probability"] == 0.8 and spec.env_kwargs["collision_mode"] == "remove"
     with pytest.raises(FileNotFoundError, match="No hyperparameter file at"):
         grid("quad_envs/MultiQuadNav-v0", [2], ["single"], 1, 100, config=tmp_path / "missing.yml")

@@ -7,10 +7,11 @@
 # 4-drone navigation on the batched env, evaluated on the Bullet env (python -m sb3_multicritic.evaluation MODEL --env
 # quad_envs/MultiQuadNav-v0 --env-kwargs n_drones:4 observe_neighbors:3 --episodes 100): a shared actor over the
 # drones' slots, collision_mode remove while training, the bound loss (without it 15-20% of the action means leave
-# [-1, 1] and the policy settles on straight flights), half the training episodes head-on (swap_probability).
-# Measured (seed 0, one core, about 5,500 training steps/s): 90.0% of drones at target / 10% of episodes with a
-# collision at 5M steps, 91.0% / 9% at 6M, 89.7% / 9% at 7M, 93.8% / 12% at 8M: the at-target bar (90%) is met, the
-# collision bar (5%) is not yet. Every variant measured: docs/results/from_scratch_runs.json.
+# [-1, 1] and the policy settles on straight flights), 80% of the training episodes head-on (swap_probability).
+# Measured (one core, about 5,500 training steps/s, 6M steps in about 20 min): seed 0 96.3% of drones at target / 5% of
+# episodes with a collision at 6M steps (88.5% / 8% at 5M), the bar (90% / 5%); with half the episodes head-on
+# (swap_probability 0.5) seed 0 reached 91.0% / 9% at 6M and seed 1 88.5% / 20%: seeds and checkpoints vary. Every
+# variant measured: docs/results/from_scratch_runs.json.
 quad_envs/MultiQuadNav-v0:
   n_envs: 64
   n_timesteps: !!float 6e6
@@ -22,7 +23,7 @@ quad_envs/MultiQuadNav-v0:
     proximity_horizon: 0.6
     proximity_penalty: 2.0
     collision_mode: remove
-    swap_probability: 0.5
+    swap_probability: 0.8
   n_steps: 128
   batch_size: 2048
   gamma: 0.99
