@@ -300,3 +300,11 @@ def test_a_grid_takes_its_defaults_from_another_hyperparameter_file(tmp_path):
     assert spec.env_kwargs["swap_probability"] == 0.8 and spec.env_kwargs["collision_mode"] == "remove"
     with pytest.raises(FileNotFoundError, match="No hyperparameter file at"):
         grid("quad_envs/MultiQuadNav-v0", [2], ["single"], 1, 100, config=tmp_path / "missing.yml")
+
+
+def test_the_grid_checks_its_hyperparameter_file_as_the_launcher_does(tmp_path, monkeypatch):
+    from sb3_multicritic.experiments.grid import zoo_hyperparams
+
+    _shipped_entry_with(tmp_path, monkeypatch, n_stepz=64)
+    with pytest.raises(ValueError, match="quad_envs/MultiQuadNav-v0: unknown key 'n_stepz'; expected an argument of"):
+        zoo_hyperparams("quad_envs/MultiQuadNav-v0")

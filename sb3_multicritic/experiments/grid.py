@@ -107,18 +107,16 @@ def grid(
 def _zoo_entry(env_id: str, config: str | Path | None = None) -> tuple[Path | None, dict[str, Any]]:
     """
     The hyperparameter file (``config``, default the shipped ``zoo_configs/mcppo.yml``; None if missing) and the env's
-    entry in it (empty if none).
+    entry in it (empty if none), the file checked as the zoo launcher checks it (:func:`sb3_multicritic.zoo.validate_config`).
 
     :raises FileNotFoundError: when ``config`` is given and is no file
     """
-    import yaml
-
-    from sb3_multicritic.zoo import default_config
+    from sb3_multicritic.zoo import default_config, validate_config
 
     if config is not None and not Path(config).is_file():
         raise FileNotFoundError(f"No hyperparameter file at {config}")
     path = Path(config) if config is not None else default_config("mcppo")
-    return path, (yaml.safe_load(path.read_text()) or {}).get(env_id, {}) if path else {}
+    return path, validate_config(path, "mcppo").get(env_id) or {} if path else {}
 
 
 def zoo_hyperparams(env_id: str, config: str | Path | None = None) -> dict[str, Any]:
