@@ -8,7 +8,7 @@
 # quad_envs/MultiQuadNav-v0 --env-kwargs n_drones:4 observe_neighbors:3 --episodes 100): a shared actor over the
 # drones' slots, collision_mode remove while training, the bound loss (without it 15-20% of the action means leave
 # [-1, 1] and the policy settles on straight flights), 80% of the training episodes head-on (swap_probability).
-# Measured (one core, about 5,500 training steps/s, 6M steps in about 20 min), drones at target / episodes with a
+# Measured (one core, 4,700-5,500 training steps/s as SB3's time/fps, 6M steps in 19-22 min), drones at target / episodes with a
 # collision at 6M steps: seed 0 96.3% / 5%, seed 1 92.2% / 11%, seed 2 91.0% / 16% (at 5M: 88.5% / 8%, 86.8% / 12%,
 # 86.3% / 15%). The at-target bar (90%) is met on all three seeds, the collision bar (5%) on seed 0 only. Every
 # variant measured: docs/results/from_scratch_runs.json.

@@ -56,8 +56,6 @@ def evaluate(
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
     reward_key = reward_key or getattr(model, "reward_key", None) or "reward_vector"
-    if vec_normalize is not None:
-        vec_normalize.training = False
     returns, successes, collisions, at_target, lengths, closest = [], [], [], [], [], []
     info: dict[str, Any] = {}
     for episode in range(episodes):
@@ -157,8 +155,8 @@ def vec_normalize_beside(model_path: str | Path) -> VecNormalize | None:
 def saved_env(model_path: str | Path) -> tuple[str, dict[str, Any]] | None:
     """
     The env id and env arguments a zip was trained with, from its folder: a grid run folder (``config.json``) or an
-    rl_zoo3 log folder (``<env>/config.yml`` and ``<env>/args.yml``: the entry's ``env_kwargs`` updated with those of
-    the command line); None when the folder holds neither.
+    rl_zoo3 log folder (``<env>/config.yml``, which holds the env_kwargs trained with, and ``<env>/args.yml``, the
+    command line's, which rl_zoo3 put in place of the entry's); None when the folder holds neither.
     """
     import yaml
 
