@@ -198,6 +198,9 @@ class MultiQuadNavEnv(QuadFleetEnv):
     """
 
     task_class = NavigationTask
+    #: The arguments that shape training only (episodes that go on past a collision, more head-on encounters): an
+    #: evaluation sets them to these values, so that it measures the task itself.
+    evaluation_kwargs = dict(collision_mode="end", swap_probability=0.0)
 
     def scripted_action(self) -> np.ndarray:
         """

@@ -1,7 +1,8 @@
 """``python -m sb3_multicritic.experiments run|report``: the paper's critic-comparison grid and its report.
 
 python -m sb3_multicritic.experiments run --profile quick --root results/quick
-python -m sb3_multicritic.experiments run --profile quick --root results/scratch --conf-file zoo_configs/mcppo_from_scratch.yml
+python -m sb3_multicritic.experiments run --profile local --root docs/results/paper/runs --workers 2
+python -m sb3_multicritic.experiments run --profile quick --root results/warm --conf-file zoo_configs/mcppo.yml
 python -m sb3_multicritic.experiments run --profile paper --root results/paper --backend ray --ray-address auto
 python -m sb3_multicritic.experiments report --root results/quick --out docs/results
 """
@@ -34,7 +35,10 @@ def main(argv: list[str] | None = None) -> None:
     run.add_argument("--timesteps", type=int, help="budget per run in env steps")
     run.add_argument("--from-scratch", action="store_true", help="without the entry's callbacks (its warm start)")
     run.add_argument(
-        "-conf", "--conf-file", type=Path, help="hyperparameter file of the runs (default: the shipped zoo_configs/mcppo.yml)"
+        "-conf",
+        "--conf-file",
+        type=Path,
+        help="hyperparameter file of the runs (default: the profile's, the shipped zoo_configs/mcppo_from_scratch.yml)",
     )
     run.add_argument("--backend", choices=["local", "ray"], default="local")
     run.add_argument("--workers", type=int, help="parallel runs (default: the number of cores)")
@@ -63,7 +67,9 @@ def main(argv: list[str] | None = None) -> None:
     overrides = [key for key in ("env_id", "n_drones", "critics", "seeds", "timesteps") if getattr(args, key) is not None]
     for key in overrides:
         settings[key] = getattr(args, key)
-    specs = grid(**settings, from_scratch=args.from_scratch, config=args.conf_file)
+    if args.conf_file is not None:
+        settings["config"] = args.conf_file
+    specs = grid(**settings, from_scratch=args.from_scratch)
     origin = f"{args.profile} profile" + (f", overriding {', '.join(overrides)}" if overrides else "")
     console.print(f"{len(specs)} runs of {settings['timesteps']:,} steps ({origin}) in {args.root}, {args.backend} backend")
     try:

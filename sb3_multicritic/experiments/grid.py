@@ -28,22 +28,16 @@ if TYPE_CHECKING:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecEnv
 
-#: ``quick`` fits the 2-core development machine in about an hour; ``paper`` is the paper's grid, for a cluster.
+#: Every profile trains the from-scratch entry (``zoo_configs/mcppo_from_scratch.yml``, on the batched env) with the
+#: same hyperparameters for every critic mode. ``quick`` fits the 2-core development machine in under an hour;
+#: ``local`` is the paper's fleets at 2M steps per run, about six hours of that machine with two workers; ``paper``
+#: is the paper's own budget (8 seeds of 150K episodes, at most 240 steps each: 36M steps per run), for a cluster.
+_FROM_SCRATCH = dict(env_id="quad_envs/MultiQuadNav-v0", critics=list(CRITIC_MODES), config="mcppo_from_scratch")
+_PAPER_FLEETS = [2, 3, 4, 5, 6, 7, 10, 14]
 PROFILES: dict[str, dict[str, Any]] = {
-    "quick": dict(
-        env_id="quad_envs/MultiQuadNav-v0",
-        n_drones=[2, 4, 6],
-        critics=list(CRITIC_MODES),
-        seeds=5,
-        timesteps=80_000,
-    ),
-    "paper": dict(
-        env_id="quad_envs/MultiQuadNav-v0",
-        n_drones=[2, 3, 4, 5, 6, 7, 10, 14],
-        critics=list(CRITIC_MODES),
-        seeds=8,
-        timesteps=2_000_000,
-    ),
+    "quick": dict(_FROM_SCRATCH, n_drones=[2, 4, 6], seeds=5, timesteps=500_000, eval_episodes=20),
+    "local": dict(_FROM_SCRATCH, n_drones=_PAPER_FLEETS, seeds=5, timesteps=2_000_000, eval_episodes=100),
+    "paper": dict(_FROM_SCRATCH, n_drones=_PAPER_FLEETS, seeds=8, timesteps=150_000 * 240, eval_episodes=100),
 }
 #: rl_zoo3 keys of a zoo_configs entry that are not MultiCriticPPO arguments.
 _ZOO_ONLY = ("n_envs", "n_timesteps", "policy", "env_kwargs", "normalize", "callback", "vectorization_mode")
@@ -90,8 +84,10 @@ def grid(
         ``zoo_configs/mcppo.yml``
     :param env_kwargs: env arguments besides ``n_drones``; default: that entry's ``env_kwargs``
     :param from_scratch: drop the ``callback`` key (the navigation entry's warm start by behavior cloning)
-    :param config: the hyperparameter file of the defaults (e.g. ``zoo_configs/mcppo_from_scratch.yml``)
+    :param config: the hyperparameter file of the defaults (e.g. ``zoo_configs/mcppo_from_scratch.yml``), or the
+        name of a shipped one (``"mcppo_from_scratch"``)
     """
+    config = shipped_config(config)
     hyperparams = zoo_hyperparams(env_id, config) if hyperparams is None else hyperparams
     if from_scratch:
         hyperparams = {key: value for key, value in hyperparams.items() if key != "callback"}
@@ -102,6 +98,15 @@ def grid(
         for n in n_drones
         for critic in critics
     ]
+
+
+def shipped_config(config: str | Path | None) -> str | Path | None:
+    """``config`` itself, or the shipped ``zoo_configs/<config>.yml`` when ``config`` is such a name and no file."""
+    from sb3_multicritic.zoo import default_config
+
+    if isinstance(config, str) and not Path(config).is_file() and "/" not in config and not config.endswith(".yml"):
+        return default_config(config) or config
+    return config
 
 
 def _zoo_entry(env_id: str, config: str | Path | None = None) -> tuple[Path | None, dict[str, Any]]:
@@ -391,7 +396,8 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     save_atomically(model, folder / "model.zip")
     env.close()
 
-    eval_env = make_env(spec.env_id, env_kwargs).unwrapped
+    eval_env_kwargs = evaluation_env_kwargs(spec.env_id, env_kwargs)
+    eval_env = make_env(spec.env_id, eval_env_kwargs).unwrapped
     metrics = evaluate(
         model, eval_env, spec.eval_episodes, seed=1_000_000 + 1000 * spec.seed, vec_normalize=model.get_vec_normalize_env()
     )
@@ -404,8 +410,21 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
         iterations=int(model.num_timesteps // rollout),
         wall_seconds=time.perf_counter() - started,
         machine=machine(),
+        eval_env_kwargs=eval_env_kwargs,
         **metrics,
     )
+
+
+def evaluation_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """
+    ``env_kwargs`` with the env class's ``evaluation_kwargs`` (its training-only arguments, e.g. the navigation
+    env's ``collision_mode`` and ``swap_probability``) set to their evaluation values.
+    """
+    import gymnasium as gym
+
+    entry_point = gym.spec(env_id).entry_point
+    env_class = gym.envs.registration.load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
+    return {**env_kwargs, **getattr(env_class, "evaluation_kwargs", {})}
 
 
 def machine() -> dict[str, Any]:
