@@ -100,6 +100,32 @@ def test_a_killed_grid_run_again_finishes_only_what_was_missing(tmp_path, monkey
     assert [r["status"] for r in run_grid(specs, tmp_path, workers=1)] == ["skipped"] * 4
 
 
+def test_a_grid_from_committed_result_files_runs_only_the_missing_cells(tmp_path):
+    """Results from another machine (config.json, metrics.json and progress.csv only): only what is missing runs."""
+    import shutil
+
+    specs = tiny_grid()
+    other_machine = tmp_path / "other"
+    run_grid(specs[:2], other_machine, workers=1)
+    committed = tmp_path / "committed"
+    for spec in specs[:2]:
+        for path in (other_machine / spec.name).rglob("*"):
+            if path.name in ("config.json", "metrics.json", "progress.csv"):
+                target = committed / path.relative_to(other_machine)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy(path, target)
+    assert not list(committed.rglob("*.zip"))
+
+    results = run_grid(specs, committed, workers=1)
+    assert [r["status"] for r in results] == ["skipped", "skipped", "done", "done"]
+    assert not (committed / specs[0].name / "model.zip").exists()  # nothing of the committed runs trained again
+    report = write_report(committed, tmp_path / "report").read_text()
+    assert "4 runs; budget per run: 512 env steps" in report and "Runs not in the tables" not in report
+    for critic in ("single", "multi"):
+        assert report.count(f"| quad_envs/MultiQuadNav-v0 | 2 | {critic} | 2 |") == 2  # both seeds, both tables
+    assert (tmp_path / "report" / "figures" / "quad_envs-MultiQuadNav-v0_n2_reward.png").exists()
+
+
 def test_a_failed_run_is_reported_and_the_others_go_on(tmp_path):
     broken = {**HYPERPARAMS, "n_stepz": 64}  # MultiCriticPPO refuses it when the run builds its model
     specs = [RunSpec("quad_envs/MultiQuadNav-v0", 2, "multi", 0, 256, broken, 1), *tiny_grid(256)[:1]]
@@ -204,19 +230,24 @@ def _cell(values):
     )
 
 
-def test_multi_vs_single_row_difference_ratio_and_welch_test():
+def test_multi_and_hybrid_vs_single_rows_difference_ratio_and_welch_test():
     from scipy import stats
 
     summary = {
         ("E", 2, "multi"): _cell([12.0, 14.0, 16.0]),
+        ("E", 2, "hybrid"): _cell([10.0, 11.0, 15.0]),
         ("E", 2, "single"): _cell([9.0, 10.0, 11.0]),
         ("E", 4, "multi"): _cell([3.0, 5.0]),
         ("E", 4, "single"): _cell([-2.0, -4.0]),
     }
-    table = markdown_tables(summary).split("Welch")[1]
+    tables = markdown_tables(summary)
+    multi = tables.split("### Multi vs single (Welch")[1].split("###")[0]
+    hybrid = tables.split("### Hybrid vs single (Welch")[1]
     p_value = stats.ttest_ind([12.0, 14.0, 16.0], [9.0, 10.0, 11.0], equal_var=False).pvalue
-    assert f"| E | 2 | 14 | 10 | 4 | 1.40 | {p_value:.3g} |" in table
-    assert "| E | 4 | 4 | -3 | 7 | n/a |" in table  # no ratio of a negative mean
+    assert f"| E | 2 | 14 | 10 | 4 | 1.40 | {p_value:.3g} |" in multi
+    assert "| E | 4 | 4 | -3 | 7 | n/a |" in multi  # no ratio of a negative mean
+    p_value = stats.ttest_ind([10.0, 11.0, 15.0], [9.0, 10.0, 11.0], equal_var=False).pvalue
+    assert hybrid.count("| E |") == 1 and f"| E | 2 | 12 | 10 | 2 | 1.20 | {p_value:.3g} |" in hybrid
 
 
 @pytest.mark.parametrize(

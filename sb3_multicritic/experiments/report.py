@@ -110,7 +110,7 @@ def welch_p_value(a: list[float], b: list[float]) -> float:
 
 
 def markdown_tables(summary: dict[tuple[str, int, str], dict[str, Any]]) -> str:
-    """Tables I and II of the paper (aggregated reward, similarity), the rates, and multi vs single per n."""
+    """Tables I and II of the paper (aggregated reward, similarity), the rates, and multi and hybrid vs single per n."""
     keys = sorted(summary, key=lambda key: (key[0], key[1], CRITIC_ORDER.index(key[2]) if key[2] in CRITIC_ORDER else 9))
     out = []
     for metric, title in (("aggregated_reward", "Aggregated reward"), ("similarity", "Similarity")):
@@ -138,25 +138,29 @@ def markdown_tables(summary: dict[tuple[str, int, str], dict[str, Any]]) -> str:
         f"{summary[k]['at_target_rate']:.2f} |"
         for k in keys
     ]
-    out += [
+    for arm in ("multi", "hybrid"):
+        out += ["", *welch_table(summary, keys, arm)]
+    return "\n".join(out) + "\n"
+
+
+def welch_table(summary: dict[tuple[str, int, str], dict[str, Any]], keys: list[tuple[str, int, str]], arm: str) -> list[str]:
+    """The rows of ``arm`` vs single per (env, n): means, difference, ratio and Welch p-value of the aggregated reward."""
+    out = [
+        f"### {arm.capitalize()} vs single (Welch t-test on the aggregated reward)",
         "",
-        "### Multi vs single (Welch t-test on the aggregated reward)",
-        "",
-        "| env | n | multi mean | single mean | difference | ratio | p-value |",
+        f"| env | n | {arm} mean | single mean | difference | ratio | p-value |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for env_id, n in sorted({(k[0], k[1]) for k in keys}):
-        multi, single = summary.get((env_id, n, "multi")), summary.get((env_id, n, "single"))
-        if multi and single:
-            a, b = multi["aggregated_reward"], single["aggregated_reward"]
-            ratio = (
-                f"{a['mean'] / b['mean']:.2f}" if a["mean"] > 0 and b["mean"] > 0 else "n/a"
-            )  # a ratio needs two positive means
+        other, single = summary.get((env_id, n, arm)), summary.get((env_id, n, "single"))
+        if other and single:
+            a, b = other["aggregated_reward"], single["aggregated_reward"]
+            ratio = f"{a['mean'] / b['mean']:.2f}" if a["mean"] > 0 and b["mean"] > 0 else "n/a"  # needs positive means
             out.append(
                 f"| {env_id} | {n} | {a['mean']:.4g} | {b['mean']:.4g} | {a['mean'] - b['mean']:.4g} | {ratio} | "
                 f"{welch_p_value(a['values'], b['values']):.3g} |"
             )
-    return "\n".join(out) + "\n"
+    return out
 
 
 def write_report(root: str | Path, out: str | Path) -> Path:

@@ -1,0 +1,26 @@
+# SB3 PPO learning the fleets from scratch: the recipe of zoo_configs/mcppo_from_scratch.yml as far as PPO has
+# its settings (no expert, no cloning, no scripted action anywhere).
+# Train:    python -m sb3_multicritic.zoo train --algo ppo --env quad_envs/MultiQuadNav-v0 --conf-file zoo_configs/ppo_from_scratch.yml
+# The batched env, its arguments, the rollout, the minibatches, the epochs, the learning rate and the [128, 128]
+# networks are the mcppo entry's; PPO has no parameter-shared actor (its MlpPolicy is one joint network) and no
+# bound loss, which are MultiCriticPPO's. The fair single-critic arm of the paper's comparison is therefore the
+# mcppo entry with critic single (the grid's), which differs from its hybrid and multi arms in the critic alone.
+# Status: untuned; trains (the zoo test runs it), not yet measured at its budget.
+quad_envs/MultiQuadNav-v0:
+  n_envs: 64
+  n_timesteps: !!float 6e6
+  vectorization_mode: vector_entry_point
+  policy: 'MlpPolicy'
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+  env_kwargs:
+    observe_neighbors: 3
+    proximity_horizon: 0.6
+    proximity_penalty: 2.0
+    collision_mode: remove
+    swap_probability: 0.8
+  n_steps: 128
+  batch_size: 2048
+  gamma: 0.99
+  gae_lambda: 0.95
+  n_epochs: 5
+  learning_rate: !!float 3e-4
