@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> None:
         output / "learning_curve.png",
         title=f"{ENV_ID}, {args.n_drones} drones",
     )
-    replay_env = gym.make(ENV_ID, render_mode="rgb_array", render_size=(320, 240), **env_kwargs)
+    replay_env = gym.make(ENV_ID, **env_kwargs)
     episode = replay(
         model,
         replay_env,

@@ -1,5 +1,5 @@
 """Plots: from SB3's ``progress.csv`` logs learning curves over seeds, per-agent radar, similarity; recorded
-flights' paths (:func:`plot_trajectories`).
+flights' paths (:func:`plot_trajectories`) and their animation (:func:`flight_frames`).
 
 python -m sb3_multicritic.plots curves --run multi=logs/a,logs/b --run single=logs/c \\
         --key rollout/aggregated_reward --out curves.png
@@ -94,6 +94,105 @@ def plot_trajectories(
     if title:
         fig.suptitle(title)
     return save_figure(fig, path)
+
+
+#: One colour per drone (matplotlib's tab10, cycled); collisions are marked in pure red, which no drone has.
+DRONE_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f")
+COLLISION_COLOR = "#ff0000"
+
+
+def flight_frames(
+    positions: np.ndarray,
+    targets: np.ndarray | None = None,
+    collisions: list[tuple[int, int, int]] | None = None,
+    control_hz: float = 30.0,
+    arena: tuple[float, float] | None = None,
+    safety_radius: float = 0.1,
+    frame_every: int = 2,
+    trail_seconds: float = 1.0,
+    size: tuple[int, int] = (480, 480),
+    title: str | None = None,
+) -> list[np.ndarray]:
+    """
+    Frames of a recorded flight, drawn with matplotlib (headless): the arena from above, each drone a disc of its
+    safety radius in its own colour (:data:`DRONE_COLORS`) with its altitude, a short trail and its target (a ring
+    and a cross of the same colour), collisions as red rings from the step they happen, and the time.
+
+    :param positions: (T, n, 3) positions of n drones over T steps (NaN where a drone is absent)
+    :param targets: (n, 3) targets
+    :param collisions: (step, i, j) triples: drones i and j collided at ``step``
+    :param control_hz: steps per second (the time stamp)
+    :param arena: (half width, height) of the arena in m, framed (default: the extent of the paths and targets)
+    :param safety_radius: drawn radius of a drone, m (at least a few pixels)
+    :param frame_every: one frame every ``frame_every`` steps (and the last step)
+    :param trail_seconds: length of the trails
+    :param size: (width, height) in pixels
+    :return: the (height, width, 3) uint8 frames
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Rectangle
+
+    positions = np.asarray(positions, dtype=float)
+    if positions.ndim != 3 or positions.shape[2] != 3 or positions.shape[0] < 1:
+        raise ValueError(f"positions must have shape (T >= 1, n, 3), got {positions.shape}")
+    steps, n_drones, _ = positions.shape
+    if arena is not None:
+        half = float(arena[0])
+    else:
+        points = positions[np.isfinite(positions).all(axis=2)][:, :2]
+        points = np.concatenate([points, targets[:, :2]]) if targets is not None else points
+        half = float(np.abs(points).max()) + 0.3 if points.size else 1.0
+    dpi = 100
+    fig = plt.figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
+    ax = fig.add_axes((0.08, 0.07, 0.88, 0.84))
+    ax.set_xlim(-half - 0.1, half + 0.1)
+    ax.set_ylim(-half - 0.1, half + 0.1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)", fontsize=8)
+    ax.set_ylabel("y (m)", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.add_patch(Rectangle((-half, -half), 2 * half, 2 * half, fill=False, edgecolor="black", linewidth=1.5))
+    ax.set_title(title or "", fontsize=9)
+    # a drone at least 6 pixels across, whatever the arena's size
+    radius = max(safety_radius, 3.0 * (2 * half + 0.2) / (0.88 * size[0]))
+    colors = [DRONE_COLORS[i % len(DRONE_COLORS)] for i in range(n_drones)]
+    if targets is not None:
+        for i in range(n_drones):
+            ax.add_patch(Circle(targets[i, :2], 1.6 * radius, fill=False, edgecolor=colors[i], linewidth=2))
+            ax.plot(*targets[i, :2], "+", color=colors[i], markersize=9, markeredgewidth=2)
+    trails = [ax.plot([], [], "-", color=colors[i], linewidth=1.5, alpha=0.6)[0] for i in range(n_drones)]
+    discs = [ax.add_patch(Circle((0.0, 0.0), radius, color=colors[i], zorder=3)) for i in range(n_drones)]
+    labels = [ax.text(0.0, 0.0, "", fontsize=7, color=colors[i], zorder=4) for i in range(n_drones)]
+    clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, fontsize=9, va="top")
+    trail = max(1, int(round(trail_seconds * control_hz)))
+    marked: set[int] = set()
+    frames = []
+    for t in sorted({*range(0, steps, max(1, frame_every)), steps - 1}):
+        for step, i, j in collisions or []:
+            if step <= t and step not in marked:
+                marked.add(step)
+                for k in (i, j):
+                    point = positions[step, k, :2] if np.isfinite(positions[step, k]).all() else positions[step - 1, k, :2]
+                    ax.add_patch(Circle(point, 2.2 * radius, fill=False, edgecolor=COLLISION_COLOR, linewidth=2.5, zorder=5))
+        for i in range(n_drones):
+            here = positions[t, i]
+            past = positions[max(0, t - trail) : t + 1, i]
+            trails[i].set_data(past[:, 0], past[:, 1])
+            flying = bool(np.isfinite(here).all())
+            discs[i].set_visible(flying)
+            labels[i].set_visible(flying)
+            if flying:
+                discs[i].center = (here[0], here[1])
+                labels[i].set_position((here[0] + 1.3 * radius, here[1] + 1.3 * radius))
+                labels[i].set_text(f"{i}: {here[2]:.1f} m")
+        clock.set_text(f"t = {t / control_hz:4.2f} s" + (f"   collisions: {len(marked)}" if marked else ""))
+        fig.canvas.draw()
+        frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+    plt.close(fig)
+    return frames
 
 
 def load_progress(path: str | Path) -> dict[str, np.ndarray]:

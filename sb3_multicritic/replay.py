@@ -38,8 +38,11 @@ def replay(
     Play one episode of ``model`` on ``env`` (:func:`~sb3_multicritic.common.evaluation.evaluate`), recording it.
 
     :param model: the trained model
-    :param env: the env, made with ``render_mode="rgb_array"`` when a ``gif`` is asked for
-    :param gif: write the frames here (``.gif``, or ``.mp4`` with imageio's ffmpeg plugin)
+    :param env: the env; for envs without drone positions (not quad_envs) made with ``render_mode="rgb_array"``
+        when a ``gif`` is asked for
+    :param gif: write the frames here, at real time (``.gif``, or ``.mp4`` with imageio's ffmpeg plugin): for
+        quad_envs drawn from the recorded states (:func:`~sb3_multicritic.plots.flight_frames`), else the env's
+        own frames
     :param png: write the drones' paths here (envs with ``positions``, i.e. ``quad_envs``)
     :param seed: reset seed
     :param deterministic: use the deterministic policy
@@ -51,23 +54,24 @@ def replay(
     import imageio.v2 as imageio
     from rich.progress import Progress
 
-    from sb3_multicritic.plots import plot_trajectories
+    from sb3_multicritic.plots import flight_frames, plot_trajectories
 
-    if gif is not None and env.render_mode != "rgb_array":
-        raise ValueError(f"a GIF needs an env made with render_mode='rgb_array', got render_mode={env.render_mode!r}")
     unwrapped = env.unwrapped
-    if png is not None and not hasattr(unwrapped, "positions"):
+    drawn = hasattr(unwrapped, "positions")  # quad_envs: the frames are drawn from the recorded states
+    if gif is not None and not drawn and env.render_mode != "rgb_array":
+        raise ValueError(f"a GIF needs an env made with render_mode='rgb_array', got render_mode={env.render_mode!r}")
+    if png is not None and not drawn:
         raise ValueError(f"a trajectory plot needs an env with drone positions (quad_envs), got {type(unwrapped).__name__}")
     frames: list[np.ndarray] = []
     positions: list[np.ndarray] = []
     collisions: list[tuple[int, int, int]] = []
 
     def record(step: dict[str, Any]) -> None:
-        if gif is not None and step["step"] % frame_every == 0:
+        if gif is not None and not drawn and step["step"] % frame_every == 0:
             frames.append(env.render())
-        if png is not None and step["step"] == 0:
+        if drawn and step["step"] == 0:
             positions.append(unwrapped.positions.copy())
-        elif png is not None:
+        elif drawn:
             positions.append(np.where(step["info"]["alive"][:, None], unwrapped.positions, np.nan))
             collisions.extend((len(positions) - 1, i, j) for i, j in step["info"].get("collision_pairs", []))
         if step["step"] > 0:
@@ -78,7 +82,20 @@ def replay(
     with bar:
         result = evaluate(model, env, 1, seed=seed, deterministic=deterministic, vec_normalize=vec_normalize, callback=record)
     steps, info = int(result["mean_length"]), result["last_info"]
-    fps = env.metadata.get("render_fps", 30) / frame_every
+    title = f"{type(model).__name__}, {steps} steps"
+    control_hz = getattr(unwrapped, "control_hz", env.metadata.get("render_fps", 30))
+    if gif is not None and drawn:
+        frames = flight_frames(
+            np.stack(positions),
+            targets=getattr(unwrapped, "targets", None),
+            collisions=collisions,
+            control_hz=control_hz,
+            arena=(unwrapped.arena_half_width, unwrapped.arena_height) if hasattr(unwrapped, "arena_half_width") else None,
+            safety_radius=getattr(unwrapped, "safety_radius", 0.1),
+            frame_every=frame_every,
+            title=title,
+        )
+    fps = control_hz / frame_every  # real time
     if gif is not None and str(gif).endswith(".gif"):
         imageio.mimsave(gif, frames, duration=1000.0 / fps, loop=0)
     elif gif is not None:  # .mp4 and other video formats, through imageio's ffmpeg plugin
@@ -89,8 +106,8 @@ def replay(
             png,
             targets=getattr(unwrapped, "targets", None),
             collisions=collisions,
-            control_hz=getattr(unwrapped, "control_hz", 30.0),
-            title=f"{type(model).__name__}, {steps} steps",
+            control_hz=control_hz,
+            title=title,
         )
     return dict(returns=np.asarray(result["episode_returns"][0]), steps=steps, frames=len(frames), info=info)
 
@@ -113,7 +130,10 @@ def main(argv: list[str] | None = None) -> None:
     add_debug_flag(parser)
     args = parser.parse_args(argv)
     env_id, env_kwargs = env_of(args.model, args.env, parse_key_values(args.env_kwargs))
-    env = make_env(env_id, env_kwargs, render_mode="rgb_array" if args.gif else None)
+    env = make_env(env_id, env_kwargs)
+    if args.gif and not hasattr(env.unwrapped, "positions"):  # not a fleet: the env's own frames
+        env.close()
+        env = make_env(env_id, env_kwargs, render_mode="rgb_array")
     model = load_model(args.model)
     require_matching_spaces(model, env, args.model, env_id, env_kwargs)
     statistics = vec_normalize_beside(args.model)

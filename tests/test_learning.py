@@ -1,6 +1,8 @@
 """Each critic mode learns the toy env within a small budget, far beyond the noise of a random policy; the
 navigation entry's warm start reaches its bar."""
 
+import json
+
 import numpy as np
 import pytest
 from stable_baselines3.common.env_util import make_vec_env
@@ -83,3 +85,18 @@ def test_the_navigation_entry_warm_start_avoids_collisions():
     model.learn(0, callback=callbacks)
     metrics = evaluate(model, gym.make(env_id, **env_kwargs).unwrapped, 20, seed=500_000)
     assert metrics["at_target_rate"] >= 0.9 and metrics["collision_rate"] <= 0.05, metrics
+
+
+@pytest.mark.slow
+def test_the_from_scratch_entry_learns_two_drones(tmp_path):
+    """No expert, no cloning: the from-scratch entry at 2 drones, 2M steps (about 4 minutes on one core here),
+    evaluated deterministically on the Bullet env, gets at least 80% of its drones to their targets."""
+    from sb3_multicritic.experiments.grid import PROFILES, grid, run_one
+
+    (spec,) = grid(**{**PROFILES["local"], "n_drones": [2], "critics": ["multi"], "seeds": 1, "eval_episodes": 50})
+    assert "callback" not in spec.hyperparams and spec.timesteps == 2_000_000
+    assert run_one(spec, tmp_path)["status"] == "done"
+    metrics = json.loads((tmp_path / spec.name / "metrics.json").read_text())
+    assert metrics["num_timesteps"] >= 2_000_000
+    assert metrics["at_target_rate"] >= 0.8, metrics
+    assert metrics["eval_env_kwargs"]["collision_mode"] == "end"  # judged as the task ends episodes, not as trained

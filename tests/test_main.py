@@ -21,7 +21,7 @@ def test_main_trains_saves_and_replays(tmp_path):
     model = MultiCriticPPO.load(tmp_path / "model.zip")
     assert model.n_critics == 2 and model.critic == "multi" and model.num_timesteps >= 512
     frames = imageio.mimread(tmp_path / "replay.gif")
-    assert len(frames) >= 2 and frames[0].shape[:2] == (240, 320)
+    assert len(frames) >= 2 and frames[0].shape[:2] == (480, 480)
     assert np.asarray(frames[0])[..., :3].std() > 5  # not blank
     for name in ("trajectories.png", "learning_curve.png"):
         plot = matplotlib.image.imread(tmp_path / name)

@@ -38,9 +38,40 @@ def test_replay_writes_a_gif_and_a_png(model_zip, tmp_path):
     )
     frames = imageio.mimread(gif)
     assert 2 <= len(frames) <= 31  # one frame in two of at most 60 steps, plus the first
-    assert frames[0].shape[:2] == (240, 320) and np.asarray(frames[-1])[..., :3].std() > 5
+    assert frames[0].shape[:2] == (480, 480) and np.asarray(frames[-1])[..., :3].std() > 5
     image = matplotlib.image.imread(png)
     assert image.shape[0] > 100 and image[..., :3].std() > 0.01
+
+
+def _marks(frame: np.ndarray, color: str) -> list[int]:
+    """Pixel counts of the separate marks of ``color`` (within a small tolerance) in an RGB frame, largest first."""
+    from matplotlib.colors import to_rgb
+    from scipy import ndimage
+
+    close = np.abs(frame[..., :3].astype(int) - np.array(to_rgb(color)) * 255).max(axis=-1) <= 12
+    labels, count = ndimage.label(close)
+    return sorted(np.bincount(labels.ravel())[1:].tolist(), reverse=True)
+
+
+def test_replay_frames_show_each_drone_and_its_target_in_its_own_colour(model_zip, tmp_path):
+    """Found by colour in the first frame: each drone's disc and its target (ring and cross) as separate marks of a
+    visible size; collisions in red; a drone leaves a trail as it flies."""
+    from matplotlib.colors import to_hex, to_rgb
+
+    from sb3_multicritic.plots import COLLISION_COLOR, DRONE_COLORS, flight_frames
+
+    starts = np.array([[-0.8, 0.0, 1.0], [0.8, 0.0, 1.0], [0.0, 0.8, 1.0]])
+    targets = np.array([[0.8, 0.0, 1.0], [-0.8, 0.0, 1.0], [0.0, -0.8, 1.0]])
+    path = np.linspace(starts, targets, 31)  # (31, 3, 3): drones 0 and 1 meet in the middle
+    frames = flight_frames(path, targets=targets, collisions=[(15, 0, 1)], arena=(1.2, 3.0), frame_every=5)
+    assert len(frames) == 7 and frames[0].shape == (480, 480, 3) and frames[0].dtype == np.uint8
+    for i in range(3):
+        marks = _marks(frames[0], DRONE_COLORS[i])
+        assert len([m for m in marks if m >= 40]) >= 2, (i, marks[:4])  # the disc and the target, apart
+        assert marks[0] >= 150  # a disc of several pixels across
+    assert not _marks(frames[0], COLLISION_COLOR) and sum(_marks(frames[-1], COLLISION_COLOR)) >= 100
+    trail = to_hex(0.6 * np.array(to_rgb(DRONE_COLORS[2])) + 0.4)  # drawn at alpha 0.6 on white
+    assert max(_marks(frames[2], trail)) >= 100 and max(_marks(frames[0], trail), default=0) < 20  # edges only
 
 
 def test_replay_errors_name_the_file_and_what_is_expected(model_zip, tmp_path):
@@ -71,4 +102,4 @@ def test_replay_writes_an_mp4(model_zip, tmp_path):
         ]
     )
     frames = imageio.mimread(video)
-    assert len(frames) >= 2 and np.asarray(frames[0]).shape[:2] == (240, 320)
+    assert len(frames) >= 2 and np.asarray(frames[0]).shape[:2] == (480, 480)
