@@ -32,16 +32,10 @@ from sb3_multicritic.common.cli import add_debug_flag, run_command
 from sb3_multicritic.common.evaluation import vec_normalize_beside
 from sb3_multicritic.common.runtime import configure_cpu_training
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
-from sb3_multicritic.common.vec_env import make_vec_env_from_id
-from sb3_multicritic.experiments.grid import (
-    pop_callbacks,
-    wrap_normalize,
-    zoo_env_kwargs,
-    zoo_hyperparams,
-)
 from sb3_multicritic.experiments.report import progress_rows
 from sb3_multicritic.plots import plot_learning_curves_from_logs
 from sb3_multicritic.replay import replay
+from sb3_multicritic.zoo.entry import TrainingSetup, training_setup, zoo_env_kwargs, zoo_hyperparams
 
 ENV_ID = "quad_envs/MultiQuadNav-v0"
 
@@ -71,16 +65,14 @@ def main(argv: list[str] | None = None) -> None:
     configure_cpu_training()
     console = Console()
 
-    hyperparams = zoo_hyperparams(ENV_ID)
-    config_envs = int(hyperparams.pop("n_envs", 4))
-    vectorization_mode = hyperparams.pop("vectorization_mode", "sync")
-    callbacks = [InfoRatesCallback(), *pop_callbacks(hyperparams)]  # the entry's warm start by behavior cloning
+    hyperparams, setup = training_setup(zoo_hyperparams(ENV_ID))
+    callbacks = [InfoRatesCallback(), *setup.callbacks]  # the entry's warm start by behavior cloning
     for callback in callbacks:
         if isinstance(callback, BehaviorCloningCallback):
             if args.expert_steps is not None:
                 callback.expert_steps = args.expert_steps
             callback.verbose = max(callback.verbose, 1)
-    n_envs = args.n_envs or config_envs
+    n_envs = args.n_envs or setup.n_envs
     env_kwargs = {**zoo_env_kwargs(ENV_ID), "n_drones": args.n_drones}
     settings = dict(
         critic=args.critic,
@@ -98,14 +90,14 @@ def main(argv: list[str] | None = None) -> None:
         console.print(f"{output / 'model.zip'} is complete for these settings: kept (--force retrains)")
         model = kept
     else:
-        model = _train(output, settings, hyperparams, callbacks, env_kwargs, vectorization_mode, console, restart=args.force)
+        model = _train(output, settings, hyperparams, callbacks, env_kwargs, setup, console, restart=args.force)
     curve = plot_learning_curves_from_logs(
         {args.critic: [progress_rows(output)]},
         "rollout/aggregated_reward",
         output / "learning_curve.png",
         title=f"{ENV_ID}, {args.n_drones} drones",
     )
-    replay_env = gym.make(ENV_ID, **env_kwargs)
+    replay_env = setup.wrap(gym.make(ENV_ID, **env_kwargs))
     episode = replay(
         model,
         replay_env,
@@ -153,14 +145,12 @@ def _train(
     hyperparams: dict,
     callbacks: list,
     env_kwargs: dict,
-    vectorization_mode: str,
+    setup: TrainingSetup,
     console: Console,
     restart: bool,
 ) -> MultiCriticPPO:
     """Train (or resume from the checkpoint) to ``settings["timesteps"]``; save ``model.zip``, then ``model.json``."""
-    env = wrap_normalize(
-        make_vec_env_from_id(ENV_ID, settings["n_envs"], settings["seed"], env_kwargs, vectorization_mode), hyperparams
-    )
+    env = setup.make_vec_env(ENV_ID, settings["seed"], env_kwargs, n_envs=settings["n_envs"])
     console.print(
         f"Training MultiCriticPPO(critic={settings['critic']!r}) on {ENV_ID} with {settings['n_drones']} drones, "
         f"{settings['timesteps']:,} steps, zoo_configs/mcppo.yml: {hyperparams}, env {env_kwargs}"

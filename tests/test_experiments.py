@@ -181,7 +181,7 @@ def test_the_env_arguments_and_callbacks_of_a_grid_reach_its_runs_and_its_report
 def test_zoo_entry_env_kwargs_and_policy_kwargs_expression(tmp_path, monkeypatch):
     import sb3_multicritic.zoo
     from sb3_multicritic.common.callbacks import BehaviorCloningCallback
-    from sb3_multicritic.experiments.grid import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
+    from sb3_multicritic.zoo.entry import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
 
     config = tmp_path / "mcppo.yml"
     config.write_text(
@@ -286,7 +286,7 @@ def test_a_normalize_entry_trains_and_is_evaluated_with_vec_normalize(tmp_path, 
     from sb3_multicritic import MultiCriticPPO
     from sb3_multicritic.common.evaluation import evaluate, vec_normalize_beside
     from sb3_multicritic.common.vec_env import make_env
-    from sb3_multicritic.experiments.grid import zoo_hyperparams
+    from sb3_multicritic.zoo.entry import zoo_hyperparams
 
     _shipped_entry_with(tmp_path, monkeypatch, normalize="dict(norm_obs=True, norm_reward=False)")
     hyperparams = {**zoo_hyperparams("quad_envs/MultiQuadNav-v0"), **HYPERPARAMS, "callback": []}
@@ -313,13 +313,56 @@ def test_the_main_command_trains_a_normalize_entry_with_vec_normalize(tmp_path, 
     assert (output / "model_vecnormalize.pkl").is_file() and (output / "replay.gif").is_file()
 
 
-@pytest.mark.parametrize("key, value", [("frame_stack", 2), ("env_wrapper", "gymnasium.wrappers.FlattenObservation")])
+@pytest.mark.parametrize(
+    "key, value", [("frame_stack", 2), ("vec_env_wrapper", "stable_baselines3.common.vec_env.VecMonitor")]
+)
 def test_keys_only_the_launcher_applies_are_refused_not_dropped(tmp_path, monkeypatch, key, value):
-    from sb3_multicritic.experiments.grid import zoo_hyperparams
+    from sb3_multicritic.zoo.entry import zoo_hyperparams
 
     _shipped_entry_with(tmp_path, monkeypatch, **{key: value})
     with pytest.raises(ValueError, match=f"{key} is applied by the zoo launcher"):
         zoo_hyperparams("quad_envs/MultiQuadNav-v0")
+
+
+def test_env_wrapper_monitor_kwargs_and_normalize_reach_the_runs_as_in_rl_zoo3(tmp_path, monkeypatch):
+    """rl_zoo3's keys the grid honours: every env wrapped (training and evaluation), the Monitor's info keywords
+    logged, VecNormalize with the algorithm's discount; the batched env refuses wrappers of single envs."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_multicritic import MultiCriticPPO
+    from sb3_multicritic.common.vec_env import make_env
+    from sb3_multicritic.zoo.entry import training_setup, zoo_hyperparams
+
+    _shipped_entry_with(
+        tmp_path,
+        monkeypatch,
+        env_wrapper=[{"rl_zoo3.wrappers.TimeFeatureWrapper": dict(max_steps=240)}],
+        monitor_kwargs="dict(info_keywords=('is_success',))",
+        normalize="dict(norm_obs=True, norm_reward=False)",  # a multi critic needs its rewards unscaled
+        gamma=0.97,
+        vectorization_mode="sync",
+    )
+    # a joint actor: the time feature is no drone's, so the observation no longer splits into drone slots
+    hyperparams = {**zoo_hyperparams("quad_envs/MultiQuadNav-v0"), **HYPERPARAMS, "callback": [], "policy_kwargs": {}}
+    model_kwargs, setup = training_setup(hyperparams)
+    assert setup.normalize == dict(norm_obs=True, norm_reward=False, gamma=0.97) and setup.monitor_kwargs == dict(
+        info_keywords=("is_success",)
+    )
+    assert "env_wrapper" not in model_kwargs and model_kwargs["gamma"] == 0.97
+    env = setup.make_vec_env("quad_envs/MultiQuadNav-v0", 0, {"n_drones": 2})
+    assert isinstance(env, VecNormalize) and env.gamma == 0.97 and env.observation_space.shape == (31,)  # 30 + time
+    assert env.reset().shape == (HYPERPARAMS["n_envs"], 31)
+
+    (spec,) = grid("quad_envs/MultiQuadNav-v0", [2], ["multi"], 1, 256, hyperparams=hyperparams, eval_episodes=2)
+    assert run_grid([spec], tmp_path / "root", workers=1)[0]["status"] == "done"
+    folder = tmp_path / "root" / spec.name
+    unwrapped_size = make_env(spec.env_id, {**spec.env_kwargs, "n_drones": 2}).observation_space.shape[0]
+    assert MultiCriticPPO.load(folder / "model.zip").observation_space.shape == (unwrapped_size + 1,)
+    assert len(json.loads((folder / "metrics.json").read_text())["episode_returns"]) == 2  # on a wrapped env
+    with pytest.raises(ValueError, match="vectorization_mode='vector_entry_point' steps .* no single envs for an env_wrapper"):
+        training_setup({**hyperparams, "vectorization_mode": "vector_entry_point"})[1].make_vec_env(
+            "quad_envs/MultiQuadNav-v0", 0, {"n_drones": 2}
+        )
 
 
 def test_a_grid_takes_its_defaults_from_another_hyperparameter_file(tmp_path):
@@ -334,7 +377,7 @@ def test_a_grid_takes_its_defaults_from_another_hyperparameter_file(tmp_path):
 
 
 def test_the_grid_checks_its_hyperparameter_file_as_the_launcher_does(tmp_path, monkeypatch):
-    from sb3_multicritic.experiments.grid import zoo_hyperparams
+    from sb3_multicritic.zoo.entry import zoo_hyperparams
 
     _shipped_entry_with(tmp_path, monkeypatch, n_stepz=64)
     with pytest.raises(ValueError, match="quad_envs/MultiQuadNav-v0: unknown key 'n_stepz'; expected an argument of"):

@@ -75,7 +75,7 @@ def test_the_navigation_entry_warm_start_avoids_collisions():
 
     import quad_envs  # noqa: F401  (registers the env ids)
     from sb3_multicritic.common.evaluation import evaluate
-    from sb3_multicritic.experiments.grid import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
+    from sb3_multicritic.zoo.entry import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
 
     env_id = "quad_envs/MultiQuadNav-v0"
     hyperparams, env_kwargs = zoo_hyperparams(env_id), {**zoo_env_kwargs(env_id), "n_drones": 4}

@@ -4,7 +4,7 @@ import importlib
 import inspect
 import re
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
@@ -233,14 +233,17 @@ def make_vec_env_from_id(
     seed: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
     vectorization_mode: str = "sync",
+    wrapper_class: Callable[[gym.Env], gym.Env] | None = None,
+    monitor_kwargs: dict[str, Any] | None = None,
 ) -> VecEnv:
     """
-    The training VecEnv of an env id: SB3's ``make_vec_env`` (``DummyVecEnv`` of ``Monitor``-wrapped envs) with
-    ``vectorization_mode="sync"``, or with ``"vector_entry_point"`` the id's batched env
-    (``gymnasium.make_vec(env_id, n_envs, vectorization_mode="vector_entry_point", **env_kwargs)``) in
-    :class:`GymnasiumVecEnv`; env i is seeded with ``seed + i`` either way.
+    The training VecEnv of an env id: SB3's ``make_vec_env`` (``DummyVecEnv`` of ``Monitor``-wrapped envs, each
+    then wrapped with ``wrapper_class``) with ``vectorization_mode="sync"``, or with ``"vector_entry_point"`` the
+    id's batched env (``gymnasium.make_vec(env_id, n_envs, vectorization_mode="vector_entry_point", **env_kwargs)``)
+    in :class:`GymnasiumVecEnv`; env i is seeded with ``seed + i`` either way.
 
-    :raises ValueError: naming ``vectorization_mode`` when it is unknown or the id has no vector entry point
+    :raises ValueError: naming ``vectorization_mode`` when it is unknown or the id has no vector entry point, and
+        ``wrapper_class`` or ``monitor_kwargs`` with the batched env (it has no single envs to wrap)
     """
     from stable_baselines3.common.env_util import make_vec_env
 
@@ -250,7 +253,19 @@ def make_vec_env_from_id(
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
     if vectorization_mode == "sync":
         with naming_env_kwargs(env_id, env_kwargs):
-            return make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
+            return make_vec_env(
+                env_id,
+                n_envs=n_envs,
+                seed=seed,
+                env_kwargs=env_kwargs,
+                wrapper_class=wrapper_class,
+                monitor_kwargs=monitor_kwargs,
+            )
+    if wrapper_class is not None or monitor_kwargs:
+        raise ValueError(
+            f"vectorization_mode='vector_entry_point' steps {env_id} as one batched env: it has no single envs for an "
+            "env_wrapper or monitor_kwargs; use vectorization_mode='sync' with them"
+        )
     if gym.spec(env_id).vector_entry_point is None:
         raise ValueError(
             f"vectorization_mode='vector_entry_point': {env_id} has no vector entry point (no batched env); "

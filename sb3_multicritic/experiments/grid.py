@@ -20,13 +20,10 @@ import time
 import traceback
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
-
-if TYPE_CHECKING:
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import VecEnv
+from sb3_multicritic.zoo.entry import shipped_config, training_setup, zoo_env_kwargs, zoo_hyperparams
 
 #: Every profile trains the from-scratch entry (``zoo_configs/mcppo_from_scratch.yml``, on the batched env) with the
 #: same hyperparameters for every critic mode. ``quick`` fits the 2-core development machine in under an hour;
@@ -39,10 +36,6 @@ PROFILES: dict[str, dict[str, Any]] = {
     "local": dict(_FROM_SCRATCH, n_drones=_PAPER_FLEETS, seeds=5, timesteps=2_000_000, eval_episodes=100),
     "paper": dict(_FROM_SCRATCH, n_drones=_PAPER_FLEETS, seeds=8, timesteps=150_000 * 240, eval_episodes=100),
 }
-#: rl_zoo3 keys of a zoo_configs entry that are not MultiCriticPPO arguments.
-_ZOO_ONLY = ("n_envs", "n_timesteps", "policy", "env_kwargs", "normalize", "callback", "vectorization_mode")
-#: rl_zoo3 keys the grid and ``python -m sb3_multicritic`` do not apply (the zoo launcher does): refused, not dropped.
-_NOT_APPLIED = ("env_wrapper", "frame_stack", "vec_env_wrapper", "monitor_kwargs", "normalize_kwargs")
 
 
 @dataclass(frozen=True)
@@ -80,8 +73,8 @@ def grid(
     """
     Every (n, critic, seed) run, seeds first so that an interrupted grid has comparable cells done.
 
-    :param hyperparams: MultiCriticPPO arguments (and ``n_envs``, ``callback``); default: the env's entry in
-        ``zoo_configs/mcppo.yml``
+    :param hyperparams: MultiCriticPPO arguments and the entry's setup keys (``n_envs``, ``callback``, ...; see
+        :mod:`sb3_multicritic.zoo.entry`); default: the env's entry in ``zoo_configs/mcppo.yml``
     :param env_kwargs: env arguments besides ``n_drones``; default: that entry's ``env_kwargs``
     :param from_scratch: drop the ``callback`` key (the navigation entry's warm start by behavior cloning)
     :param config: the hyperparameter file of the defaults (e.g. ``zoo_configs/mcppo_from_scratch.yml``), or the
@@ -98,96 +91,6 @@ def grid(
         for n in n_drones
         for critic in critics
     ]
-
-
-def shipped_config(config: str | Path | None) -> str | Path | None:
-    """``config`` itself, or the shipped ``zoo_configs/<config>.yml`` when ``config`` is such a name and no file."""
-    from sb3_multicritic.zoo import default_config
-
-    if isinstance(config, str) and not Path(config).is_file() and "/" not in config and not config.endswith(".yml"):
-        return default_config(config) or config
-    return config
-
-
-def _zoo_entry(env_id: str, config: str | Path | None = None) -> tuple[Path | None, dict[str, Any]]:
-    """
-    The hyperparameter file (``config``, default the shipped ``zoo_configs/mcppo.yml``; None if missing) and the env's
-    entry in it (empty if none), the file checked as the zoo launcher checks it (:func:`sb3_multicritic.zoo.validate_config`).
-
-    :raises FileNotFoundError: when ``config`` is given and is no file
-    """
-    from sb3_multicritic.zoo import default_config, validate_config
-
-    if config is not None and not Path(config).is_file():
-        raise FileNotFoundError(f"No hyperparameter file at {config}")
-    path = Path(config) if config is not None else default_config("mcppo")
-    return path, validate_config(path, "mcppo").get(env_id) or {} if path else {}
-
-
-def zoo_hyperparams(env_id: str, config: str | Path | None = None) -> dict[str, Any]:
-    """
-    The MultiCriticPPO arguments of the env's entry in ``config`` (default: the shipped ``zoo_configs/mcppo.yml``;
-    empty if none),
-    ``n_envs``, ``vectorization_mode`` (see :func:`~sb3_multicritic.common.vec_env.make_vec_env_from_id`),
-    ``normalize`` (see :func:`wrap_normalize`) and ``callback`` kept (see :func:`pop_callbacks`); the rl_zoo3 keys
-    that only the launcher applies (``env_wrapper``, ``frame_stack``, ...) are refused. As in rl_zoo3, a
-    ``policy_kwargs`` or ``normalize`` string is evaluated as a Python expression and ``"lin_<value>"`` for
-    ``learning_rate``, ``clip_range`` or ``clip_range_vf`` decays linearly from value to 0.
-    """
-    import torch as th
-    from stable_baselines3.common.utils import LinearSchedule
-
-    path, entry = _zoo_entry(env_id, config)
-    refused = sorted(set(entry) & set(_NOT_APPLIED))
-    if refused:
-        raise ValueError(
-            f"{path}: {env_id}: {', '.join(refused)} is applied by the zoo launcher (python -m sb3_multicritic.zoo) only, "
-            "not by the grid or python -m sb3_multicritic: remove it from the entry or train with the launcher"
-        )
-    hyperparams = {
-        key: value
-        for key, value in entry.items()
-        if key in ("n_envs", "callback", "vectorization_mode", "normalize") or key not in _ZOO_ONLY and key != "critic"
-    }
-    for key in ("policy_kwargs", "normalize"):  # Python expressions in rl_zoo3's format
-        if isinstance(hyperparams.get(key), str):
-            hyperparams[key] = eval(hyperparams[key], {"__builtins__": {}}, {"dict": dict, "nn": th.nn})
-    for key in ("learning_rate", "clip_range", "clip_range_vf"):
-        value = hyperparams.get(key)
-        if isinstance(value, str):
-            if not value.startswith("lin_"):
-                raise ValueError(f"{path}: {env_id}: {key}={value!r}; expected a number or 'lin_<number>'")
-            hyperparams[key] = LinearSchedule(float(value[len("lin_") :]), 0.0, 1.0)
-    return hyperparams
-
-
-def pop_callbacks(hyperparams: dict[str, Any]) -> list["BaseCallback"]:
-    """
-    Remove the ``callback`` key of a zoo_configs entry from ``hyperparams`` and build its callbacks as rl_zoo3
-    does (a class path, or a list of class paths or ``{class path: keyword arguments}``).
-    """
-    from rl_zoo3.utils import get_callback_list
-
-    return get_callback_list({"callback": hyperparams.pop("callback", None)})
-
-
-def wrap_normalize(env: "VecEnv", hyperparams: dict[str, Any]) -> "VecEnv":
-    """
-    Remove the ``normalize`` key of a zoo_configs entry from ``hyperparams`` and apply it as rl_zoo3 does:
-    ``true`` is ``VecNormalize(env)``, a dict (or its Python expression) the VecNormalize arguments; false or absent
-    leaves ``env`` as it is.
-    """
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    normalize = hyperparams.pop("normalize", False)
-    if not normalize:
-        return env
-    return VecNormalize(env, **(normalize if isinstance(normalize, dict) else {}))
-
-
-def zoo_env_kwargs(env_id: str, config: str | Path | None = None) -> dict[str, Any]:
-    """The ``env_kwargs`` of the env's entry in ``config`` (default: the shipped ``zoo_configs/mcppo.yml``)."""
-    return dict(_zoo_entry(env_id, config)[1].get("env_kwargs") or {})
 
 
 def _write_json(path: Path, data: Any) -> None:
@@ -369,17 +272,14 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     )
     from sb3_multicritic.common.evaluation import evaluate
     from sb3_multicritic.common.runtime import configure_cpu_training
-    from sb3_multicritic.common.vec_env import make_env, make_vec_env_from_id
+    from sb3_multicritic.common.vec_env import make_env
 
     configure_cpu_training()
     started = time.perf_counter()
     _write_json(folder / "config.json", asdict(spec))
-    hyperparams = dict(spec.hyperparams)
-    n_envs = int(hyperparams.pop("n_envs", 4))
-    vectorization_mode = hyperparams.pop("vectorization_mode", "sync")
-    callbacks = [InfoRatesCallback(), *pop_callbacks(hyperparams)]
+    hyperparams, setup = training_setup(spec.hyperparams)
     env_kwargs = {**spec.env_kwargs, "n_drones": spec.n_drones}
-    env = wrap_normalize(make_vec_env_from_id(spec.env_id, n_envs, spec.seed, env_kwargs, vectorization_mode), hyperparams)
+    env = setup.make_vec_env(spec.env_id, spec.seed, env_kwargs)
     logger = attempt_logger(folder)
     model_kwargs = dict(policy="MlpPolicy", critic=spec.critic, seed=spec.seed, **hyperparams)
     save_freq = max(spec.timesteps // 10, 1)
@@ -390,14 +290,14 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
         folder,
         save_freq,
         model_kwargs=model_kwargs,
-        callback=CallbackList(callbacks),
+        callback=CallbackList([InfoRatesCallback(), *setup.callbacks]),
         logger=logger,
     )
     save_atomically(model, folder / "model.zip")
     env.close()
 
     eval_env_kwargs = evaluation_env_kwargs(spec.env_id, env_kwargs)
-    eval_env = make_env(spec.env_id, eval_env_kwargs).unwrapped
+    eval_env = setup.wrap(make_env(spec.env_id, eval_env_kwargs).unwrapped)
     metrics = evaluate(
         model, eval_env, spec.eval_episodes, seed=1_000_000 + 1000 * spec.seed, vec_normalize=model.get_vec_normalize_env()
     )
