@@ -18,7 +18,6 @@ import math
 import numba as nb
 import numpy as np
 
-from quad_envs.controllers import attitude_rotor_thrusts
 from quad_envs.model import QuadrotorModel
 
 _QUARTER_PI = 0.25 * math.pi  # Bullet's ANGULAR_MOTION_THRESHOLD
@@ -60,58 +59,178 @@ def _body_wrench(s, r, f0, f1, f2, f3, wind, drag, allocation):
     return fx, fy, fz, tx, ty, tz
 
 
-@_inline
-def _integrate(s, r, wrench, mass, ix, iy, iz, gravity, dt):
-    """One Bullet step of one free body: ``s`` (13,) updated in place; ``r`` its rotation at the step's start."""
-    fx, fy, fz, tx, ty, tz = wrench
-    step = dt / mass
-    s[7] += step * (r[0] * fx + r[1] * fy + r[2] * fz)
-    s[8] += step * (r[3] * fx + r[4] * fy + r[5] * fz)
-    s[9] += step * (r[6] * fx + r[7] * fy + r[8] * fz) - dt * gravity
-    # Angular: in the body frame, w_b = R^T w; w += dt R I^-1 (tau_b - w_b x I w_b).
-    wx, wy, wz = s[10], s[11], s[12]
-    bx = r[0] * wx + r[3] * wy + r[6] * wz
-    by = r[1] * wx + r[4] * wy + r[7] * wz
-    bz = r[2] * wx + r[5] * wy + r[8] * wz
-    dx = (dt / ix) * (tx - (by * iz * bz - bz * iy * by))  # dt / i: loop invariants, hoisted by the compiler
-    dy = (dt / iy) * (ty - (bz * ix * bx - bx * iz * bz))
-    dz = (dt / iz) * (tz - (bx * iy * by - by * ix * bx))
-    wx += r[0] * dx + r[1] * dy + r[2] * dz
-    wy += r[3] * dx + r[4] * dy + r[5] * dz
-    wz += r[6] * dx + r[7] * dy + r[8] * dz
-    s[10], s[11], s[12] = wx, wy, wz
-    s[0] += dt * s[7]
-    s[1] += dt * s[8]
-    s[2] += dt * s[9]
-    # Orientation: the exponential map of w dt, as btMultiBody's quaternion update.
-    angle = math.sqrt(wx * wx + wy * wy + wz * wz)
-    if angle * dt > _QUARTER_PI:
-        angle = _QUARTER_PI / dt
-    half = 0.5 * angle * dt
-    if angle < 0.001:
-        scale = 0.5 * dt - dt * dt * dt * 0.020833333333 * angle * angle
-    elif half < 0.03:  # sin(h) / h by its series, exact in double precision here and cheaper than the library call
-        h2 = half * half
-        scale = 0.5 * dt * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0)))
-    else:
-        scale = math.sin(half) / angle
-    if half < 0.03:  # cos(h) likewise
-        h2 = half * half
-        cos_half = 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0 * (1.0 - h2 / 30.0 * (1.0 - h2 / 56.0)))
-    else:
-        cos_half = math.cos(half)
-    ux, uy, uz, uw = wx * scale, wy * scale, wz * scale, cos_half
-    x, y, z, w = s[3], s[4], s[5], s[6]
-    nx = uw * x + ux * w + uy * z - uz * y
-    ny = uw * y - ux * z + uy * w + uz * x
-    nz = uw * z + ux * y - uy * x + uz * w
-    nw = uw * w - ux * x - uy * y - uz * z
-    inverse_norm = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
-    s[3], s[4], s[5], s[6] = nx * inverse_norm, ny * inverse_norm, nz * inverse_norm, nw * inverse_norm
+#: Drones per block of the work buffer. A block holds each quantity of its drones side by side (quantity k of lane j
+#: at ``k * LANES + j``), so that every access of the integration loop is a constant offset from one block's start:
+#: LLVM then vectorizes the loop over the lanes (4 drones per AVX2 instruction) without runtime alias checks, which
+#: separate arrays, or rows of one array with a runtime stride, need in such numbers that it does not vectorize.
+#: (It does not either when the loop body calls numba functions, even inlined ones: :func:`_integrator` is written
+#: out in one piece.)
+LANES = 16
+#: Rows of a block: the state (13), the body wrench of rotor commands (6), the direction controller's force (3) and
+#: attitude (9), the wind (3), alive (1.0 or 0.0), the last substep's rotor thrusts (4).
+_STATE, _WRENCH, _FORCE, _ATTITUDE, _WIND, _ALIVE, _ROTOR, _ROWS = 0, 13, 19, 22, 31, 34, 35, 39
+
+
+def _integrator(direction: bool):
+    """
+    The substeps of every drone on the work buffer: Bullet's free-body step with the body wrench held over the
+    control step (rotor commands) or, with ``direction``, the attitude loop of
+    :func:`quad_envs.controllers.attitude_rotor_thrusts` and the wrench (:func:`_body_wrench`) at every substep.
+
+    The quaternion's exponential map takes sin(h) / h and cos(h) of the half angle h (at most pi / 8 after Bullet's
+    limit) from their Taylor series to h^12 and h^14, exact in double precision there: no branch, no library call.
+    A drone that does not fly (alive 0.0, parked: a finite state) stays as it is: increments times the flag keep
+    the update exact for one that flies; its quaternion is within an ulp of the new value.
+    """
+
+    @_jit
+    def integrate(buf, substeps, dt, mass, ix, iy, iz, gravity, drag, a, x, g, max_thrust):
+        L, rows = LANES, _ROWS * LANES
+        step, cx, cy, cz, max_angle = dt / mass, dt / ix, dt / iy, dt / iz, _QUARTER_PI / dt
+        for _ in range(substeps):  # blocks in the inner loops: their independent chains overlap in the pipeline
+            for b in range(buf.shape[0] // rows):
+                o = b * rows
+                for j in range(L):
+                    qx, qy, qz, qw = buf[o + 3 * L + j], buf[o + 4 * L + j], buf[o + 5 * L + j], buf[o + 6 * L + j]
+                    vx, vy, vz = buf[o + 7 * L + j], buf[o + 8 * L + j], buf[o + 9 * L + j]
+                    wx, wy, wz = buf[o + 10 * L + j], buf[o + 11 * L + j], buf[o + 12 * L + j]
+                    alive = buf[o + _ALIVE * L + j]
+                    r0, r1, r2 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy)
+                    r3, r4, r5 = 2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz - qw * qx)
+                    r6, r7, r8 = 2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
+                    if direction:
+                        f0, f1, f2 = buf[o + 19 * L + j], buf[o + 20 * L + j], buf[o + 21 * L + j]
+                        d0, d1, d2 = buf[o + 22 * L + j], buf[o + 23 * L + j], buf[o + 24 * L + j]
+                        d3, d4, d5 = buf[o + 25 * L + j], buf[o + 26 * L + j], buf[o + 27 * L + j]
+                        d6, d7, d8 = buf[o + 28 * L + j], buf[o + 29 * L + j], buf[o + 30 * L + j]
+                        c0 = f0 * r2 + f1 * r5 + f2 * r8
+                        e0 = d2 * r1 + d5 * r4 + d8 * r7 - (d1 * r2 + d4 * r5 + d7 * r8)
+                        e1 = d0 * r2 + d3 * r5 + d6 * r8 - (d2 * r0 + d5 * r3 + d8 * r6)
+                        e2 = d1 * r0 + d4 * r3 + d7 * r6 - (d0 * r1 + d3 * r4 + d6 * r7)
+                        c1 = g[0] * e0 + g[3] * (r0 * wx + r3 * wy + r6 * wz)
+                        c2 = g[1] * e1 + g[4] * (r1 * wx + r4 * wy + r7 * wz)
+                        c3 = g[2] * e2 + g[5] * (r2 * wx + r5 * wy + r8 * wz)
+                        t0 = min(max(c0 * x[0] + c1 * x[4] + c2 * x[8] + c3 * x[12], 0.0), max_thrust)
+                        t1 = min(max(c0 * x[1] + c1 * x[5] + c2 * x[9] + c3 * x[13], 0.0), max_thrust)
+                        t2 = min(max(c0 * x[2] + c1 * x[6] + c2 * x[10] + c3 * x[14], 0.0), max_thrust)
+                        t3 = min(max(c0 * x[3] + c1 * x[7] + c2 * x[11] + c3 * x[15], 0.0), max_thrust)
+                        ax = drag * (buf[o + 31 * L + j] - vx)
+                        ay = drag * (buf[o + 32 * L + j] - vy)
+                        az = drag * (buf[o + 33 * L + j] - vz)
+                        fx = r0 * ax + r3 * ay + r6 * az
+                        fy = r1 * ax + r4 * ay + r7 * az
+                        fz = r2 * ax + r5 * ay + r8 * az + a[0] * t0 + a[1] * t1 + a[2] * t2 + a[3] * t3
+                        tx = a[4] * t0 + a[5] * t1 + a[6] * t2 + a[7] * t3
+                        ty = a[8] * t0 + a[9] * t1 + a[10] * t2 + a[11] * t3
+                        tz = a[12] * t0 + a[13] * t1 + a[14] * t2 + a[15] * t3
+                        buf[o + 35 * L + j] = alive * t0
+                        buf[o + 36 * L + j] = alive * t1
+                        buf[o + 37 * L + j] = alive * t2
+                        buf[o + 38 * L + j] = alive * t3
+                    else:
+                        fx, fy, fz = buf[o + 13 * L + j], buf[o + 14 * L + j], buf[o + 15 * L + j]
+                        tx, ty, tz = buf[o + 16 * L + j], buf[o + 17 * L + j], buf[o + 18 * L + j]
+                    # semi-implicit Euler: velocities first, then the pose with the new velocities
+                    dvx = step * (r0 * fx + r1 * fy + r2 * fz)
+                    dvy = step * (r3 * fx + r4 * fy + r5 * fz)
+                    dvz = step * (r6 * fx + r7 * fy + r8 * fz) - dt * gravity
+                    # angular, in the body frame: w_b = R^T w; w += dt R I^-1 (tau_b - w_b x I w_b)
+                    bx = r0 * wx + r3 * wy + r6 * wz
+                    by = r1 * wx + r4 * wy + r7 * wz
+                    bz = r2 * wx + r5 * wy + r8 * wz
+                    dx = cx * (tx - (by * iz * bz - bz * iy * by))
+                    dy = cy * (ty - (bz * ix * bx - bx * iz * bz))
+                    dz = cz * (tz - (bx * iy * by - by * ix * bx))
+                    dwx = r0 * dx + r1 * dy + r2 * dz
+                    dwy = r3 * dx + r4 * dy + r5 * dz
+                    dwz = r6 * dx + r7 * dy + r8 * dz
+                    nwx, nwy, nwz = wx + dwx, wy + dwy, wz + dwz
+                    # orientation: the exponential map of w dt, as btMultiBody's quaternion update
+                    half = 0.5 * dt * min(math.sqrt(nwx * nwx + nwy * nwy + nwz * nwz), max_angle)
+                    h2 = half * half
+                    sinc = 1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0 * (1.0 - h2 / 72.0 * (1.0 - h2 / 110.0 * (
+                        1.0 - h2 / 156.0
+                    )))))  # fmt: skip
+                    uw = 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0 * (1.0 - h2 / 30.0 * (1.0 - h2 / 56.0 * (1.0 - h2 / 90.0 * (
+                        1.0 - h2 / 132.0 * (1.0 - h2 / 182.0)
+                    )))))  # fmt: skip
+                    ux, uy, uz = nwx * 0.5 * dt * sinc, nwy * 0.5 * dt * sinc, nwz * 0.5 * dt * sinc
+                    nx = uw * qx + ux * qw + uy * qz - uz * qy
+                    ny = uw * qy - ux * qz + uy * qw + uz * qx
+                    nz = uw * qz + ux * qy - uy * qx + uz * qw
+                    nw = uw * qw - ux * qx - uy * qy - uz * qz
+                    inverse_norm = 1.0 / math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
+                    buf[o + j] += alive * dt * (vx + dvx)
+                    buf[o + L + j] += alive * dt * (vy + dvy)
+                    buf[o + 2 * L + j] += alive * dt * (vz + dvz)
+                    buf[o + 3 * L + j] = qx + alive * (nx * inverse_norm - qx)
+                    buf[o + 4 * L + j] = qy + alive * (ny * inverse_norm - qy)
+                    buf[o + 5 * L + j] = qz + alive * (nz * inverse_norm - qz)
+                    buf[o + 6 * L + j] = qw + alive * (nw * inverse_norm - qw)
+                    buf[o + 7 * L + j] = vx + alive * dvx
+                    buf[o + 8 * L + j] = vy + alive * dvy
+                    buf[o + 9 * L + j] = vz + alive * dvz
+                    buf[o + 10 * L + j] = wx + alive * dwx
+                    buf[o + 11 * L + j] = wy + alive * dwy
+                    buf[o + 12 * L + j] = wz + alive * dwz
+
+    return integrate
+
+
+_integrate_motor, _integrate_direction = _integrator(False), _integrator(True)
 
 
 @_jit
-def advance_motor(state, alive, rotor_thrust, wind, substeps, dt, mass, inertia, gravity, drag, allocation):
+def _pack(state, alive, buf):
+    """Drone m's state and alive flag into lane m % LANES of block m // LANES; padding lanes level at the origin,
+    not alive."""
+    for m in range(buf.shape[0] // _ROWS):
+        o, j = m // LANES * _ROWS * LANES, m % LANES
+        present = m < state.shape[0]
+        for k in range(13):
+            buf[o + k * LANES + j] = state[m, k] if present else (1.0 if k == 6 else 0.0)
+        buf[o + _ALIVE * LANES + j] = 1.0 if present and alive[m] else 0.0
+
+
+@_jit
+def _unpack(buf, first, out):
+    """Rows ``first`` to ``first + out.shape[1]`` of every drone's lane into ``out`` (M, count)."""
+    for m in range(out.shape[0]):
+        o, j = m // LANES * _ROWS * LANES, m % LANES
+        for k in range(out.shape[1]):
+            out[m, k] = buf[o + (first + k) * LANES + j]
+
+
+@_jit
+def _pack_motor(state, alive, rotor_thrust, wind, drag, allocation, buf):
+    """The work buffer of :func:`advance_motor`: states, body wrenches at the control step's start, alive flags."""
+    _pack(state, alive, buf)
+    for m in range(state.shape[0]):
+        s, f = state[m], rotor_thrust[m]
+        r = _rotation(s[3], s[4], s[5], s[6])
+        wrench = _body_wrench(s, r, f[0], f[1], f[2], f[3], wind[m], drag, allocation)
+        o, j = m // LANES * _ROWS * LANES, m % LANES
+        for k in range(6):
+            buf[o + (_WRENCH + k) * LANES + j] = wrench[k]
+
+
+@_jit
+def _pack_direction(state, alive, force, attitude, wind, buf):
+    """The work buffer of :func:`advance_direction`: states, the outer loop's force and attitude, wind, alive."""
+    _pack(state, alive, buf)
+    for m in range(state.shape[0]):
+        o, j = m // LANES * _ROWS * LANES, m % LANES
+        for k in range(3):
+            buf[o + (_FORCE + k) * LANES + j] = force[m, k]
+            buf[o + (_WIND + k) * LANES + j] = wind[m, k]
+        for k in range(9):
+            buf[o + (_ATTITUDE + k) * LANES + j] = attitude[m, k // 3, k % 3]
+
+
+_NO_TUPLE = (0.0,) * 16
+
+
+def advance_motor(state, alive, rotor_thrust, wind, substeps, dt, mass, inertia, gravity, drag, allocation) -> None:
     """
     One control step of rotor commands for every alive drone: thrusts and drag held over the ``substeps``.
 
@@ -120,21 +239,13 @@ def advance_motor(state, alive, rotor_thrust, wind, substeps, dt, mass, inertia,
     :param rotor_thrust: (M, 4) rotor thrusts, N
     :param wind: (M, 3) wind velocity, m/s
     """
-    ix, iy, iz = inertia[0], inertia[1], inertia[2]
-    wrenches = np.empty((state.shape[0], 6))
-    for m in range(state.shape[0]):
-        s, f = state[m], rotor_thrust[m]
-        r = _rotation(s[3], s[4], s[5], s[6])
-        wrenches[m] = _body_wrench(s, r, f[0], f[1], f[2], f[3], wind[m], drag, allocation)
-    for _ in range(substeps):  # drones in the inner loop: their independent chains overlap in the pipeline
-        for m in range(state.shape[0]):
-            if alive[m]:
-                s, w = state[m], wrenches[m]
-                r = _rotation(s[3], s[4], s[5], s[6])
-                _integrate(s, r, (w[0], w[1], w[2], w[3], w[4], w[5]), mass, ix, iy, iz, gravity, dt)
+    buf = np.empty(-(-len(state) // LANES) * _ROWS * LANES)
+    _pack_motor(state, alive, rotor_thrust, wind, drag, allocation, buf)
+    ix, iy, iz = (float(value) for value in inertia)
+    _integrate_motor(buf, substeps, dt, mass, ix, iy, iz, gravity, drag, _NO_TUPLE, _NO_TUPLE, _NO_TUPLE[:6], 0.0)
+    _unpack(buf, 0, state)
 
 
-@_jit
 def advance_direction(
     state,
     alive,
@@ -152,7 +263,7 @@ def advance_direction(
     torque_gains,
     max_thrust,
     rotor_thrust,
-):
+) -> None:
     """
     One control step of the direction action model: the attitude loop of
     :meth:`quad_envs.controllers.VelocityController.rotor_thrusts` and the body wrench at every substep.
@@ -161,20 +272,15 @@ def advance_direction(
     :param attitude: (M, 3, 3) the outer loop's desired attitude
     :param mixer: (4, 4) from [thrust, torques] to rotor thrusts (``allocation_inverse.T``)
     :param torque_gains: (2, 3) attitude and rate gains times the inertia
-    :param rotor_thrust: (M, 4) out: the last substep's rotor thrusts, N
+    :param rotor_thrust: (M, 4) out: the last substep's rotor thrusts, N (0 for drones that do not fly)
     """
-    ix, iy, iz = inertia[0], inertia[1], inertia[2]
-    g, x = torque_gains, mixer
-    for _ in range(substeps):  # drones in the inner loop: their independent chains overlap in the pipeline
-        for m in range(state.shape[0]):
-            if not alive[m]:
-                continue
-            s, d, f, rotor = state[m], attitude[m], force[m], rotor_thrust[m]
-            r = _rotation(s[3], s[4], s[5], s[6])
-            f0, f1, f2, f3 = attitude_rotor_thrusts(r, s[10], s[11], s[12], f, d, g, x, max_thrust)
-            wrench = _body_wrench(s, r, f0, f1, f2, f3, wind[m], drag, allocation)
-            _integrate(s, r, wrench, mass, ix, iy, iz, gravity, dt)
-            rotor[0], rotor[1], rotor[2], rotor[3] = f0, f1, f2, f3
+    buf = np.empty(-(-len(state) // LANES) * _ROWS * LANES)
+    _pack_direction(state, alive, force, attitude, wind, buf)
+    ix, iy, iz = (float(value) for value in inertia)
+    a, x, g = (tuple(float(v) for v in np.ravel(array)) for array in (allocation, mixer, torque_gains))
+    _integrate_direction(buf, substeps, dt, mass, ix, iy, iz, gravity, drag, a, x, g, max_thrust)
+    _unpack(buf, _STATE, state)
+    _unpack(buf, _ROTOR, rotor_thrust)
 
 
 class BatchedPhysics:

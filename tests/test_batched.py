@@ -86,6 +86,49 @@ def test_free_flight_integrates_as_bullet():
     np.testing.assert_allclose(np.outer(ours[3:7], ours[3:7]), np.outer(reference[3:7], reference[3:7]), rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize("action_model", ["motor", "direction"])
+def test_each_drone_of_a_batch_moves_as_it_would_alone(action_model):
+    """The vectorized integrator's blocks of drones (37 drones: three blocks, the last padded): every flying drone
+    ends where it ends integrated alone, and a drone that does not fly keeps its state bit for bit."""
+    from quad_envs.controllers import VelocityController
+
+    rng = np.random.default_rng(0)
+    m = 37
+    state = np.tile(PARKED_ROW, (1, m, 1))
+    state[0, :, :3] = rng.uniform(-1.0, 1.0, (m, 3)) + [0.0, 0.0, 2.0]
+    quaternion = rng.normal(size=(m, 4)) * [0.2, 0.2, 0.5, 1.0]
+    state[0, :, 3:7] = quaternion / np.linalg.norm(quaternion, axis=1, keepdims=True)
+    state[0, :, 7:10], state[0, :, 10:13] = rng.normal(size=(m, 3)), rng.normal(size=(m, 3)) * 5.0
+    alive = rng.random((1, m)) < 0.7
+    wind = rng.normal(size=(1, m, 3))
+    physics = BatchedPhysics(MODEL, 240, drag_coefficient=0.03)
+
+    def advance(state, alive, wind, rows):
+        if action_model == "motor":
+            rotor = MODEL.weight / 4 * (1.0 + 0.2 * rng_rotor.normal(size=(1, len(rows), 4)))
+            physics.advance_motor(state, alive, rotor, wind, 8)
+            return rotor
+        controller = VelocityController(MODEL, len(rows), max_speed=1.0)
+        controller.reset(state[0, :, :3], np.arange(len(rows)))
+        controller.plan(commands[rows], 1.0 / 30, state[0, :, :3], state[0, :, 7:10])
+        return physics.advance_direction(state, alive, controller, wind, 8)
+
+    commands = rng.uniform(-1.0, 1.0, (m, 3))
+    together = state.copy()
+    rng_rotor = np.random.default_rng(1)
+    rotor = advance(together, alive, wind, np.arange(m))
+    assert np.array_equal(together[~alive], state[~alive])
+    assert np.abs(together[alive] - state[alive]).max() > 1e-3  # the others moved
+    for i in np.flatnonzero(alive[0]):
+        alone = state[:, i : i + 1].copy()
+        if action_model == "motor":
+            physics.advance_motor(alone, alive[:, i : i + 1], rotor[:, i : i + 1], wind[:, i : i + 1], 8)
+        else:
+            alone_rotor = advance(alone, alive[:, i : i + 1], wind[:, i : i + 1], np.array([i]))
+            np.testing.assert_allclose(alone_rotor[0, 0], rotor[0, i], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(alone[0, 0], together[0, i], rtol=0, atol=1e-12)
+
+
 def test_free_fall_and_hover():
     physics = BatchedPhysics(MODEL, 240, drag_coefficient=0.0)
     state = np.tile(PARKED_ROW, (1, 2, 1))
