@@ -66,6 +66,35 @@ def test_logged_on_the_quadcopter_env(tmp_path):
     assert {"rollout/collision_rate", "rollout/at_target_rate", "rollout/success_rate", "rollout/similarity"} <= set(header)
 
 
+def test_rates_from_the_batched_envs_arrays_equal_those_of_the_per_env_infos():
+    """On GymnasiumVecEnv the callback reads the step's arrays (no loop over the envs): the same rates as from the
+    per-env info dicts, over episodes that end by collisions, crashes and time limits."""
+    from sb3_multicritic.common.vec_env import make_vec_env_from_id
+
+    env = make_vec_env_from_id(
+        "quad_envs/MultiQuadNav-v0", 16, 0, dict(n_drones=3, episode_seconds=1.0, swap_probability=1.0), "vector_entry_point"
+    )
+    model = MultiCriticPPO("MlpPolicy", env, n_steps=64, batch_size=64, n_epochs=1, seed=0)
+    fast, slow = InfoRatesCallback(), InfoRatesCallback()
+    for callback in (fast, slow):
+        callback.init_callback(model)
+        callback.on_training_start({}, {})
+    assert {"collided", "at_target"} <= set(env.array_keys)
+    env.reset()
+    for _ in range(90):  # straight at the mirrored targets: head-on encounters
+        heading = np.array(env.get_attr("targets")) - np.array(env.get_attr("positions"))
+        heading /= np.linalg.norm(heading, axis=-1, keepdims=True) + 1e-9
+        _, _, dones, infos = env.step(heading.reshape(16, -1).astype(np.float32))
+        fast.update_locals(dict(infos=infos, dones=dones))
+        slow.update_locals(dict(infos=[dict(info) for info in infos], dones=dones))  # not the env's own: the loop
+        assert fast._arrays() is not None and slow._arrays() is None
+        fast.on_step(), slow.on_step()
+    assert len(fast.rates["collision_rate"]) >= 20 and 0 < np.mean(fast.rates["collision_rate"]) < 1
+    for name in ("collision_rate", "at_target_rate"):
+        assert list(fast.rates[name]) == list(slow.rates[name])
+    np.testing.assert_array_equal(fast._seen["collision_rate"], slow._seen["collision_rate"])
+
+
 def _nav_model(n_envs: int = 2) -> MultiCriticPPO:
     env = make_vec_env(MultiQuadNavEnv, n_envs=n_envs, seed=0, env_kwargs=dict(n_drones=2, observe_neighbors=1))
     return MultiCriticPPO(

@@ -38,8 +38,33 @@ class InfoRatesCallback(BaseCallback):
 
     def _on_training_start(self) -> None:
         self._seen = {name: np.zeros(self.training_env.num_envs, dtype=bool) for name in self.ever}
+        venv = self.training_env.unwrapped
+        if hasattr(venv, "array_keys"):  # a GymnasiumVecEnv: it keeps these keys as arrays too, for the fast path
+            keys = (*self.ever.values(), *self.at_end.values())
+            venv.array_keys = tuple(dict.fromkeys((*venv.array_keys, *keys)))
+
+    def _arrays(self) -> dict[str, np.ndarray] | None:
+        """The step's info keys in one piece (GymnasiumVecEnv's ``step_arrays``), when they hold every key and no
+        wrapper replaced the infos; None: read the per-env infos."""
+        venv = self.training_env.unwrapped
+        if getattr(venv, "step_infos", None) is not self.locals["infos"]:
+            return None
+        arrays = venv.step_arrays
+        keys = (*self.ever.values(), *self.at_end.values())
+        return arrays if all(key in arrays for key in keys) else None
 
     def _on_step(self) -> bool:
+        arrays = self._arrays()
+        if arrays is not None:  # the same counts as the loop below, without a Python loop over the envs
+            for name, key in self.ever.items():
+                self._seen[name] |= arrays[key].reshape(len(arrays[key]), -1).any(axis=1)
+            for idx in np.flatnonzero(self.locals["dones"]):
+                for name in self.ever:
+                    self.rates[name].append(float(self._seen[name][idx]))
+                    self._seen[name][idx] = False
+                for name, key in self.at_end.items():
+                    self.rates[name].append(float(np.mean(arrays[key][idx])))
+            return True
         for idx, (info, done) in enumerate(zip(self.locals["infos"], self.locals["dones"])):
             for name, key in self.ever.items():
                 if key in info:
