@@ -105,6 +105,24 @@ def test_a_grid_run_folder_gives_the_env_and_its_arguments(tmp_path, capsys):
         main([str(tmp_path / "elsewhere" / "model.zip")])
 
 
+def test_a_saved_env_is_evaluated_with_its_training_only_arguments_at_their_task_values(tmp_path):
+    """A run trained with removal and head-on episodes is judged as the task is: episodes end at a collision and
+    draw their targets as usual, unless the command line says otherwise."""
+    import json
+
+    import quad_envs  # noqa: F401
+    from sb3_multicritic.common.evaluation import env_of
+
+    trained = dict(observe_neighbors=3, collision_mode="remove", swap_probability=0.8, proximity_penalty=2.0)
+    config = dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=4, critic="multi", seed=0, env_kwargs=trained)
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    env_id, kwargs = env_of(tmp_path / "model.zip", None, {})
+    assert env_id == "quad_envs/MultiQuadNav-v0"
+    assert kwargs == dict(trained, n_drones=4, collision_mode="end", swap_probability=0.0)
+    assert env_of(tmp_path / "model.zip", None, dict(collision_mode="remove"))[1]["collision_mode"] == "remove"
+    assert env_of(tmp_path / "model.zip", "sb3_multicritic/MultiAgentGoal-v0", {})[1] == {}  # another id: nothing saved
+
+
 def test_an_rl_zoo3_log_folder_gives_the_env_and_its_arguments(tmp_path, capsys):
     from sb3_multicritic.zoo.__main__ import main as zoo_main
 

@@ -192,10 +192,25 @@ def require_matching_spaces(model: BaseAlgorithm, env: gym.Env, model_path: Path
         )
 
 
+def evaluation_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """
+    ``env_kwargs`` with the env class's ``evaluation_kwargs`` (its training-only arguments, e.g. the navigation
+    env's ``collision_mode`` and ``swap_probability``) set to their evaluation values.
+    """
+
+    try:
+        entry_point = gym.spec(env_id).entry_point
+    except gym.error.Error:  # an id not registered: building the env says so
+        return dict(env_kwargs)
+    env_class = gym.envs.registration.load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
+    return {**env_kwargs, **getattr(env_class, "evaluation_kwargs", {})}
+
+
 def env_of(model_path: str | Path, env_id: str | None, env_kwargs: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     """
     The env to play a zip on: ``env_id`` (default: the one its folder saved, :func:`saved_env`) with the arguments
-    its folder saved for that id, updated with ``env_kwargs``.
+    its folder saved for that id, the training-only ones at their evaluation values (:func:`evaluation_env_kwargs`),
+    updated with ``env_kwargs``.
 
     :raises ValueError: when no ``env_id`` is given and the folder saved none
     """
@@ -207,4 +222,5 @@ def env_of(model_path: str | Path, env_id: str | None, env_kwargs: dict[str, Any
                 f"{Path(model_path).stem}/args.yml to read the env from)"
             )
         env_id = saved[0]
-    return env_id, {**(saved[1] if saved is not None and saved[0] == env_id else {}), **env_kwargs}
+    trained = saved[1] if saved is not None and saved[0] == env_id else {}
+    return env_id, {**evaluation_env_kwargs(env_id, trained), **env_kwargs}

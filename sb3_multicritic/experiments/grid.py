@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
-from sb3_multicritic.zoo.entry import shipped_config, training_setup, zoo_env_kwargs, zoo_hyperparams
+from sb3_multicritic.zoo.entry import training_setup, zoo_env_kwargs, zoo_hyperparams
 
 #: Every profile trains the from-scratch entry (``zoo_configs/mcppo_from_scratch.yml``, on the batched env) with the
 #: same hyperparameters for every critic mode. ``quick`` fits the 2-core development machine in under an hour;
@@ -80,7 +80,6 @@ def grid(
     :param config: the hyperparameter file of the defaults (e.g. ``zoo_configs/mcppo_from_scratch.yml``), or the
         name of a shipped one (``"mcppo_from_scratch"``)
     """
-    config = shipped_config(config)
     hyperparams = zoo_hyperparams(env_id, config) if hyperparams is None else hyperparams
     if from_scratch:
         hyperparams = {key: value for key, value in hyperparams.items() if key != "callback"}
@@ -270,7 +269,7 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
         save_atomically,
         train_with_checkpoints,
     )
-    from sb3_multicritic.common.evaluation import evaluate
+    from sb3_multicritic.common.evaluation import evaluate, evaluation_env_kwargs
     from sb3_multicritic.common.runtime import configure_cpu_training
     from sb3_multicritic.common.vec_env import make_env
 
@@ -313,18 +312,6 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
         eval_env_kwargs=eval_env_kwargs,
         **metrics,
     )
-
-
-def evaluation_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
-    """
-    ``env_kwargs`` with the env class's ``evaluation_kwargs`` (its training-only arguments, e.g. the navigation
-    env's ``collision_mode`` and ``swap_probability``) set to their evaluation values.
-    """
-    import gymnasium as gym
-
-    entry_point = gym.spec(env_id).entry_point
-    env_class = gym.envs.registration.load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
-    return {**env_kwargs, **getattr(env_class, "evaluation_kwargs", {})}
 
 
 def machine() -> dict[str, Any]:
