@@ -14,7 +14,7 @@ from gymnasium import spaces
 from quad_envs.checks import check_choice, check_rates
 from quad_envs.controllers import VelocityController
 from quad_envs.model import QuadrotorModel
-from quad_envs.task_kernels import own_observation, step_events
+from quad_envs.task_kernels import own_observation, reset_rows, step_events
 from quad_envs.wind import WIND_MODES, WindModel
 
 ACTION_MODELS = ("motor", "direction")
@@ -269,29 +269,34 @@ class FleetTask:
             self.starts[e], self.targets[e] = self.draw_starts_and_targets(rng)
             for key, value in given.items():
                 getattr(self, key)[e] = value[e]
-        envs = np.asarray(envs, dtype=int)
+        envs = np.asarray(envs, dtype=np.int64)
         self.physics.place_fleets(envs, self.starts, present)
-        self.alive[envs] = present
-        self.state[envs] = PARKED_ROW
-        if present.all():
-            self.state[envs, :, 0:3] = self.starts[envs]
-        else:
-            self.state[envs[:, None], np.flatnonzero(present)[None, :], 0:3] = self.starts[envs][:, present]
-        self.steps[envs] = 0
+        reset_rows(
+            envs,
+            self.starts,
+            self.targets,
+            present,
+            PARKED_ROW,
+            self.state,
+            self.alive,
+            self.steps,
+            self.distance,
+            self.rotor_thrust,
+            self.controller.reference,
+        )
         self.wind.reset(envs, rngs)
-        self.controller.reset(self.positions.reshape(-1, 3), (envs[:, None] * n + np.arange(n)).reshape(-1))
-        self.distance[envs] = np.sqrt(((self.targets[envs] - self.state[envs, :, 0:3]) ** 2).sum(axis=-1))
-        self.rotor_thrust[envs] = 0.0
 
-    def reset_info(self) -> dict[str, Any]:
-        """The info of a reset: as a step's with zero rewards and no events."""
-        none = np.zeros((self.n_envs, self.n_drones), dtype=bool)
+    def reset_info(self, envs: np.ndarray | None = None) -> dict[str, Any]:
+        """The info of a reset: as a step's with zero rewards and no events (of the envs ``envs`` only, in order)."""
+        n = self.n_envs if envs is None else len(envs)
+        none = np.zeros((n, self.n_drones), dtype=bool)
         return self.info(
-            np.zeros((self.n_envs, self.n_drones), dtype=np.float32),
+            np.zeros((n, self.n_drones), dtype=np.float32),
             {},
             none,
             none,
-            np.zeros((self.n_envs, len(self.pair_rows)), dtype=bool),
+            np.zeros((n, len(self.pair_rows)), dtype=bool),
+            envs,
         )
 
     def step(
@@ -391,19 +396,21 @@ class FleetTask:
             collided = self.per_drone(pair_collided) > 0
         return pair_distance, pair_collided, collided, crashed, tilt
 
-    def info(self, rewards, terms, collided, crashed, pair_collided) -> dict[str, Any]:
-        """The step's info as arrays with an env axis (E, N, ...)."""
+    def info(self, rewards, terms, collided, crashed, pair_collided, envs: np.ndarray | None = None) -> dict[str, Any]:
+        """The step's info as arrays with an env axis (E, N, ...); with ``envs``, the state's keys of those envs only."""
+        rows = slice(None) if envs is None else envs
+        alive, distance = np.array(self.alive[rows]), np.array(self.distance[rows])  # copies: the task's arrays move on
         info = {
             "reward_vector": np.asarray(rewards, dtype=np.float32),
-            "alive": self.alive.copy(),
+            "alive": alive,
             "collided": np.asarray(collided, dtype=bool),
             "pair_collided": pair_collided,
             "crashed": np.asarray(crashed, dtype=bool),
-            "distance_to_target": self.distance.copy(),
-            "at_target": self.alive & (self.distance < self.target_radius),
-            "positions": self.positions.copy(),
-            "rotor_rpm": self.model.rpm(self.rotor_thrust),
-            "wind": self.wind.velocity.copy(),
+            "distance_to_target": distance,
+            "at_target": alive & (distance < self.target_radius),
+            "positions": np.array(self.state[rows, :, 0:3]),
+            "rotor_rpm": self.model.rpm(self.rotor_thrust[rows]),
+            "wind": np.array(self.wind.velocity[rows]),
         }
         for name, value in terms.items():
             info[f"reward_{name}"] = value

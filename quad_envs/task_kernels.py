@@ -269,3 +269,29 @@ def navigation_rewards(
             for k in range(6):
                 total += terms[k, e, i]
             rewards[e, i] = total
+
+
+@_jit
+def reset_rows(envs, starts, targets, present, parked, state, alive, steps, distance, rotor_thrust, reference):
+    """
+    The episode-start state of the envs ``envs`` in place: each present drone at rest and level at its start (the
+    others parked, not alive), step 0, the distances to the targets, no rotor thrust, the controller's reference
+    (``reference``, (E N, 3)) at the start.
+    """
+    n = state.shape[1]
+    for e in envs:
+        steps[e] = 0
+        for i in range(n):
+            for k in range(13):
+                state[e, i, k] = parked[k]
+            alive[e, i] = present[i]
+            if present[i]:
+                for k in range(3):
+                    state[e, i, k] = starts[e, i, k]
+            squared = 0.0
+            for k in range(3):
+                squared += (targets[e, i, k] - state[e, i, k]) ** 2
+                reference[e * n + i, k] = state[e, i, k]
+            distance[e, i] = math.sqrt(squared)
+            for k in range(4):
+                rotor_thrust[e, i, k] = 0.0

@@ -91,12 +91,12 @@ class QuadFleetVectorEnv(VectorEnv):
             ended = np.flatnonzero(done)
             final_info = info
             task.reset(ended, [self._rngs[e] for e in ended])
-            obs_after, fresh = obs.copy(), task.reset_info()
+            obs_after, fresh = obs.copy(), task.reset_info(ended)
             obs_after[ended] = task.flat_observation(ended)
             info = {}
             for key, value in final_info.items():  # the step's rows, but the ended envs' are their reset's
                 info[key] = value.copy()
-                info[key][ended] = fresh[key][ended] if key in fresh else 0
+                info[key][ended] = fresh[key] if key in fresh else 0
             info.update(final_obs=obs, _final_obs=done, final_info=final_info, _final_info=done)
             obs = obs_after
         return obs, rewards.sum(axis=1), terminated, truncated, info
