@@ -248,6 +248,13 @@ def test_multi_and_hybrid_vs_single_rows_difference_ratio_and_welch_test():
     assert "| E | 4 | 4 | -3 | 7 | n/a |" in multi  # no ratio of a negative mean
     p_value = stats.ttest_ind([10.0, 11.0, 15.0], [9.0, 10.0, 11.0], equal_var=False).pvalue
     assert hybrid.count("| E |") == 1 and f"| E | 2 | 12 | 10 | 2 | 1.20 | {p_value:.3g} |" in hybrid
+    navigation = {
+        ("quad_envs/MultiQuadNav-v0", 4, critic): _cell(values)
+        for critic, values in (("multi", [3.0, 5.0]), ("single", [1.0, 3.0]))
+    }
+    p_value = stats.ttest_ind([3.0, 5.0], [1.0, 3.0], equal_var=False).pvalue
+    row = markdown_tables(navigation).split("### Multi vs single")[1].splitlines()[4]
+    assert row == f"| quad_envs/MultiQuadNav-v0 | 4 | 4 | 2 | 2 | 2.00 | {p_value:.3g} | 1.22 |"  # beside the paper's
 
 
 @pytest.mark.parametrize(

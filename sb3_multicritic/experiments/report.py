@@ -11,6 +11,9 @@ import numpy as np
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
 
 CRITIC_ORDER = CRITIC_MODES
+#: The paper's multi / single ratios of the mean aggregated reward per number of drones (its Table I; negligible
+#: at n = 2), shown beside ours for the navigation env.
+PAPER_MULTI_OVER_SINGLE = {4: 1.22, 5: 1.19, 6: 1.29, 7: 1.06, 10: 1.15, 14: 1.11}
 
 
 def collect(root: str | Path) -> list[dict[str, Any]]:
@@ -145,21 +148,26 @@ def markdown_tables(summary: dict[tuple[str, int, str], dict[str, Any]]) -> str:
 
 def welch_table(summary: dict[tuple[str, int, str], dict[str, Any]], keys: list[tuple[str, int, str]], arm: str) -> list[str]:
     """The rows of ``arm`` vs single per (env, n): means, difference, ratio and Welch p-value of the aggregated reward."""
+    paper = arm == "multi"  # the paper reports multi against single
     out = [
         f"### {arm.capitalize()} vs single (Welch t-test on the aggregated reward)",
         "",
-        f"| env | n | {arm} mean | single mean | difference | ratio | p-value |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+        f"| env | n | {arm} mean | single mean | difference | ratio | p-value |" + (" paper's ratio |" if paper else ""),
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |" + (" ---: |" if paper else ""),
     ]
     for env_id, n in sorted({(k[0], k[1]) for k in keys}):
         other, single = summary.get((env_id, n, arm)), summary.get((env_id, n, "single"))
         if other and single:
             a, b = other["aggregated_reward"], single["aggregated_reward"]
             ratio = f"{a['mean'] / b['mean']:.2f}" if a["mean"] > 0 and b["mean"] > 0 else "n/a"  # needs positive means
-            out.append(
+            row = (
                 f"| {env_id} | {n} | {a['mean']:.4g} | {b['mean']:.4g} | {a['mean'] - b['mean']:.4g} | {ratio} | "
                 f"{welch_p_value(a['values'], b['values']):.3g} |"
             )
+            if paper:
+                reported = PAPER_MULTI_OVER_SINGLE.get(n) if "MultiQuadNav" in env_id else None
+                row += f" {reported:.2f} |" if reported else (" ~1 |" if n == 2 and "MultiQuadNav" in env_id else " |")
+            out.append(row)
     return out
 
 
