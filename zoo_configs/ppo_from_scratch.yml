@@ -5,7 +5,12 @@
 # networks are the mcppo entry's; PPO has no parameter-shared actor (its MlpPolicy is one joint network) and no
 # bound loss, which are MultiCriticPPO's. The fair single-critic arm of the paper's comparison is therefore the
 # mcppo entry with critic single (the grid's), which differs from its hybrid and multi arms in the critic alone.
-# Status: untuned; trains (the zoo test runs it), not yet measured at its budget.
+# Measured (seed 0, 2M steps with the zoo launcher, 11,700 training steps/s as SB3's time/fps, sharing the 2 cores;
+# then python -m sb3_multicritic.evaluation MODEL --episodes 100): 0.5% of drones at target, 3% of episodes with a
+# collision, aggregated reward -14, about what the grid's single-critic arm of the mcppo entry gets at 2M steps
+# (n = 4: 1%, 18). SB3 PPO with zoo_configs/ppo.yml's recipe (8 envs, 10 epochs of 512-step minibatches: 8 times the
+# gradient steps per sample) reaches 84.8% at 2M steps: this recipe, developed on the multi critic, is too
+# sample-hungry for a single critic at that budget. Not measured at its own budget (6M).
 quad_envs/MultiQuadNav-v0:
   n_envs: 64
   n_timesteps: !!float 6e6
