@@ -126,6 +126,23 @@ def test_a_grid_from_committed_result_files_runs_only_the_missing_cells(tmp_path
     assert (tmp_path / "report" / "figures" / "quad_envs-MultiQuadNav-v0_n2_reward.png").exists()
 
 
+def test_a_grid_with_a_larger_budget_goes_on_from_the_final_models_and_refuses_a_smaller_one(tmp_path):
+    """Complete runs of a smaller budget go on from their model.zip to the new one (a new attempt's log); without
+    the model (results from another machine) the run fails naming it; a smaller budget stops the grid before any run."""
+    run_grid(tiny_grid(256)[:2], tmp_path, workers=1)
+    (tmp_path / tiny_grid()[1].name / "model.zip").unlink()  # as if its files came from another machine
+    results = run_grid(tiny_grid(512)[:2], tmp_path, workers=1)
+    assert [r["status"] for r in results] == ["resumed", "failed"]
+    assert "budget of 256 steps (metrics.json) and its model.zip is not here to go on to 512" in results[1]["error"]
+    extended = tmp_path / tiny_grid()[0].name
+    metrics = json.loads((extended / "metrics.json").read_text())
+    assert metrics["timesteps"] == 512 and metrics["num_timesteps"] == 512
+    assert len(list((extended / "logs").glob("attempt_*/progress.csv"))) == 2 and not (extended / "checkpoint.zip").exists()
+    assert [r["status"] for r in run_grid(tiny_grid(512)[:1], tmp_path, workers=1)] == ["skipped"]
+    with pytest.raises(ValueError, match="trained with a budget of 512 steps, more than this grid's 256"):
+        run_grid(tiny_grid(256)[:1], tmp_path, workers=1)
+
+
 def test_a_failed_run_is_reported_and_the_others_go_on(tmp_path):
     broken = {**HYPERPARAMS, "n_stepz": 64}  # MultiCriticPPO refuses it when the run builds its model
     specs = [RunSpec("quad_envs/MultiQuadNav-v0", 2, "multi", 0, 256, broken, 1), *tiny_grid(256)[:1]]

@@ -2,8 +2,9 @@
 
 A run folder holds ``config.json``, ``logs/attempt_<k>/progress.csv`` (one per start, so a resumed run keeps its
 earlier log), ``checkpoint.zip`` while it trains, and at the end ``model.zip`` and ``metrics.json`` (written last:
-a run with ``metrics.json`` is complete and is skipped; it also records the wall time of the run's last attempt and
-the machine). A failed run leaves ``error.txt`` and the grid goes on.
+a run whose ``metrics.json`` has the grid's budget is complete and is skipped; one of a smaller budget goes on from
+its ``model.zip`` to the grid's; it also records the wall time of the run's last attempt and the machine). A failed
+run leaves ``error.txt`` and the grid goes on.
 
 A process trains a run only while it holds the run's lock (``run.lock``, released by the system when the process
 dies), so no two processes train one run, and a rerun takes over the runs of a killed grid at once. The local
@@ -150,21 +151,34 @@ def run_one(spec: RunSpec, root: str | Path) -> dict[str, Any]:
     :return: ``{"name", "status": "skipped" | "done" | "resumed" | "failed" | "busy", ...}``
     """
     folder = Path(root) / spec.name
-    if (folder / "metrics.json").exists():
+    if _complete(folder, spec):
         return dict(name=spec.name, status="skipped")
     folder.mkdir(parents=True, exist_ok=True)
     lock = RunLock(folder)
     if not lock.acquire():
         return dict(name=spec.name, status="busy", error=f"trained by another process (pid, host: {lock.holder()})")
     try:
-        if (folder / "metrics.json").exists():  # completed by the lock's previous holder
-            return dict(name=spec.name, status="skipped")
         from sb3_multicritic.common.checkpoints import (
             discard_checkpoint,
             remove_temporary_files,
+            vecnormalize_path,
         )
 
         remove_temporary_files(folder)  # of a killed process: nobody else writes here while we hold the lock
+        if _complete(folder, spec):  # completed by the lock's previous holder
+            return dict(name=spec.name, status="skipped")
+        if (folder / "metrics.json").exists():  # complete at a smaller budget: its final model goes on
+            for source in (folder / "model.zip", vecnormalize_path(folder / "model.zip")):
+                if source.exists():
+                    os.replace(source, folder / source.name.replace("model", "checkpoint", 1))
+            if not (folder / "checkpoint.zip").exists():
+                budget = json.loads((folder / "metrics.json").read_text())["timesteps"]
+                error = (
+                    f"{spec.name} was trained with a budget of {budget:,} steps (metrics.json) and its model.zip is "
+                    f"not here to go on to {spec.timesteps:,}: bring the model, or another --root"
+                )
+                return dict(name=spec.name, status="failed", error=error)
+            (folder / "metrics.json").unlink()  # last: a kill before it leaves the checkpoint to go on from
         resumed = (folder / "checkpoint.zip").exists()
         try:
             metrics = _train_and_evaluate(spec, folder)
@@ -177,6 +191,23 @@ def run_one(spec: RunSpec, root: str | Path) -> dict[str, Any]:
         return dict(name=spec.name, status="resumed" if resumed else "done")
     finally:
         lock.release()
+
+
+def _complete(folder: Path, spec: RunSpec) -> bool:
+    """
+    Whether the run in ``folder`` is complete at ``spec``'s budget (``metrics.json``).
+
+    :raises ValueError: when it was trained past the budget (a grid of fewer steps over its results)
+    """
+    if not (folder / "metrics.json").exists():
+        return False
+    budget = json.loads((folder / "metrics.json").read_text()).get("timesteps", spec.timesteps)
+    if budget > spec.timesteps:
+        raise ValueError(
+            f"{folder}: trained with a budget of {budget:,} steps, more than this grid's {spec.timesteps:,}: use the "
+            "budget it was run with (--timesteps) or another --root"
+        )
+    return budget == spec.timesteps
 
 
 def _exit_with(parent_pid: int, period: float = 0.2) -> None:
@@ -351,6 +382,8 @@ def run_grid(
     for spec in {(spec.env_id, repr(spec.env_kwargs), spec.n_drones): spec for spec in specs}.values():
         check_env_kwargs(spec.env_id, {**spec.env_kwargs, "n_drones": spec.n_drones})
     root = Path(root)
+    for spec in specs:  # a run trained past this grid's budget stops the grid here
+        _complete(root / spec.name, spec)
     root.mkdir(parents=True, exist_ok=True)
     workers = workers or os.cpu_count() or 1
     if backend == "local":
