@@ -75,7 +75,9 @@ def _integrator(direction: bool):
     """
     The substeps of every drone on the work buffer: Bullet's free-body step with the body wrench held over the
     control step (rotor commands) or, with ``direction``, the attitude loop of
-    :func:`quad_envs.controllers.attitude_rotor_thrusts` and the wrench (:func:`_body_wrench`) at every substep.
+    :func:`quad_envs.controllers.attitude_rotor_thrusts` and the wrench (:func:`_body_wrench`) at every substep,
+    written out here because LLVM vectorizes no loop that calls them (``tests/test_batched.py`` holds the two to
+    the Bullet env's, which calls them).
 
     The quaternion's exponential map takes sin(h) / h and cos(h) of the half angle h (at most pi / 8 after Bullet's
     limit) from their Taylor series to h^12 and h^14, exact in double precision there: no branch, no library call.
