@@ -143,6 +143,25 @@ def test_a_grid_with_a_larger_budget_goes_on_from_the_final_models_and_refuses_a
         run_grid(tiny_grid(256)[:1], tmp_path, workers=1)
 
 
+def test_the_report_says_which_learning_curves_flattened(tmp_path):
+    """A curve that rises to a plateau early is flat at the end; one that rises linearly is not."""
+    from sb3_multicritic.experiments.report import plateau_lines
+
+    steps = np.arange(1, 101) * 1000.0
+    curves = dict(single=np.minimum(steps / 20_000.0, 1.0) * 50.0, multi=steps / 1000.0)  # plateau at 20%; linear
+    runs = []
+    for critic, values in curves.items():
+        run = dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=4, critic=critic, seed=0, timesteps=100_000)
+        folder = tmp_path / RunSpec(**run).name / "logs" / "attempt_0"
+        folder.mkdir(parents=True)
+        rows = ["time/total_timesteps,rollout/aggregated_reward", *(f"{t},{v}" for t, v in zip(steps, values))]
+        (folder / "progress.csv").write_text("\n".join(rows) + "\n")
+        runs.append(run)
+    table = "\n".join(plateau_lines(tmp_path, runs))
+    assert "| quad_envs/MultiQuadNav-v0 | 4 | single | 50 | 50 | +0 | +36.25 | 1 of 1 seeds |" in table
+    assert "| quad_envs/MultiQuadNav-v0 | 4 | multi | 95.5 | 85.5 | +10 | +90 | 0 of 1 seeds |" in table
+
+
 def test_a_failed_run_is_reported_and_the_others_go_on(tmp_path):
     broken = {**HYPERPARAMS, "n_stepz": 64}  # MultiCriticPPO refuses it when the run builds its model
     specs = [RunSpec("quad_envs/MultiQuadNav-v0", 2, "multi", 0, 256, broken, 1), *tiny_grid(256)[:1]]

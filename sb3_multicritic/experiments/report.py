@@ -171,6 +171,42 @@ def welch_table(summary: dict[tuple[str, int, str], dict[str, Any]], keys: list[
     return out
 
 
+def plateau_lines(
+    root: str | Path, runs: list[dict[str, Any]], key: str = "rollout/aggregated_reward", tolerance: float = 0.05
+) -> list[str]:
+    """
+    Whether the learning curves flattened within the budget: per (env, n, critic), the training-time ``key`` over the
+    budget's last tenth against the tenth before it, each run flat when that change is within ``tolerance`` of its
+    gain over the whole run (the last tenth against the first); a linear rise changes by about 11% per tenth.
+    """
+    cells: dict[tuple[str, int, str], list[tuple[float, float, float]]] = defaultdict(list)
+    for run in runs:
+        rows = [row for row in progress_rows(Path(root) / _run_name(run)) if np.isfinite(row.get(key, np.nan))]
+        if len(rows) < 10:
+            continue
+        steps, values = np.array([row["time/total_timesteps"] for row in rows]), np.array([row[key] for row in rows])
+        end = steps[-1]
+        last, before = values[steps > 0.9 * end].mean(), values[(steps > 0.8 * end) & (steps <= 0.9 * end)].mean()
+        gain = last - values[steps <= 0.1 * end].mean()
+        cells[(run["env_id"], run["n_drones"], run["critic"])].append((last, before, gain))
+    lines = [
+        f"### Learning curves at the end of the budget (training-time `{key}`)",
+        "",
+        f"| env | n | critic | last tenth | tenth before | change | gain over the run | flat (change within {tolerance:.0%} "
+        "of the gain) |",
+        "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    order = sorted(cells, key=lambda k: (k[0], k[1], CRITIC_ORDER.index(k[2]) if k[2] in CRITIC_ORDER else 9))
+    for env_id, n, critic in order:
+        cell = np.array(cells[(env_id, n, critic)])
+        flat = int(np.sum(np.abs(cell[:, 0] - cell[:, 1]) <= tolerance * np.abs(cell[:, 2])))
+        lines.append(
+            f"| {env_id} | {n} | {critic} | {cell[:, 0].mean():.4g} | {cell[:, 1].mean():.4g} | "
+            f"{(cell[:, 0] - cell[:, 1]).mean():+.4g} | {cell[:, 2].mean():+.4g} | {flat} of {len(cell)} seeds |"
+        )
+    return [*lines, ""]
+
+
 def write_report(root: str | Path, out: str | Path) -> Path:
     """
     ``report.md`` (the tables) and, per env and n, learning curves of the aggregated reward, the similarity and the
@@ -215,7 +251,7 @@ def write_report(root: str | Path, out: str | Path) -> Path:
     missing = incomplete(root)
     if missing:  # the tables cover complete runs only: say which are not
         lines += ["## Runs not in the tables", "", *(f"- `{name}`: {why}" for name, why in missing), ""]
-    lines += ["## Tables", "", markdown_tables(summary), "## Figures", ""]
+    lines += ["## Tables", "", markdown_tables(summary), *plateau_lines(root, runs), "## Figures", ""]
     lines += [f"![{path.stem}](figures/{path.name})" for path in figures]
     out.mkdir(parents=True, exist_ok=True)
     report = out / "report.md"
