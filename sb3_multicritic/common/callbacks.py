@@ -34,14 +34,14 @@ class InfoRatesCallback(BaseCallback):
         self.ever = dict(collision_rate="collided") if ever is None else dict(ever)
         self.at_end = dict(at_target_rate="at_target") if at_end is None else dict(at_end)
         self.rates: dict[str, deque] = {name: deque(maxlen=window) for name in (*self.ever, *self.at_end)}
+        self._keys = (*self.ever.values(), *self.at_end.values())  # the info keys read
         self._seen: dict[str, np.ndarray] = {}
 
     def _on_training_start(self) -> None:
         self._seen = {name: np.zeros(self.training_env.num_envs, dtype=bool) for name in self.ever}
         venv = self.training_env.unwrapped
         if hasattr(venv, "array_keys"):  # a GymnasiumVecEnv: it keeps these keys as arrays too, for the fast path
-            keys = (*self.ever.values(), *self.at_end.values())
-            venv.array_keys = tuple(dict.fromkeys((*venv.array_keys, *keys)))
+            venv.array_keys = tuple(dict.fromkeys((*venv.array_keys, *self._keys)))
 
     def _arrays(self) -> dict[str, np.ndarray] | None:
         """The step's info keys in one piece (GymnasiumVecEnv's ``step_arrays``), when they hold every key and no
@@ -50,8 +50,7 @@ class InfoRatesCallback(BaseCallback):
         if getattr(venv, "step_infos", None) is not self.locals["infos"]:
             return None
         arrays = venv.step_arrays
-        keys = (*self.ever.values(), *self.at_end.values())
-        return arrays if all(key in arrays for key in keys) else None
+        return arrays if all(key in arrays for key in self._keys) else None
 
     def _on_step(self) -> bool:
         arrays = self._arrays()
