@@ -243,7 +243,7 @@ def advance_motor(state, alive, rotor_thrust, wind, substeps, dt, mass, inertia,
     """
     buf = np.empty(-(-len(state) // LANES) * _ROWS * LANES)
     _pack_motor(state, alive, rotor_thrust, wind, drag, allocation, buf)
-    ix, iy, iz = (float(value) for value in inertia)
+    ix, iy, iz = inertia
     _integrate_motor(buf, substeps, dt, mass, ix, iy, iz, gravity, drag, _NO_TUPLE, _NO_TUPLE, _NO_TUPLE[:6], 0.0)
     _unpack(buf, 0, state)
 
@@ -278,7 +278,7 @@ def advance_direction(
     """
     buf = np.empty(-(-len(state) // LANES) * _ROWS * LANES)
     _pack_direction(state, alive, force, attitude, wind, buf)
-    ix, iy, iz = (float(value) for value in inertia)
+    ix, iy, iz = inertia
     a, x, g = (tuple(float(v) for v in np.ravel(array)) for array in (allocation, mixer, torque_gains))
     _integrate_direction(buf, substeps, dt, mass, ix, iy, iz, gravity, drag, a, x, g, max_thrust)
     _unpack(buf, _STATE, state)
@@ -299,7 +299,7 @@ class BatchedPhysics:
         self.model = model
         self.dt = 1.0 / physics_hz
         self.drag = float(drag_coefficient)
-        self.inertia = np.asarray(model.inertia, dtype=float)
+        self.inertia = tuple(float(value) for value in model.inertia)
         self.allocation = np.ascontiguousarray(model.allocation)
 
     def place(self, e: int, i: int, position: np.ndarray) -> None:

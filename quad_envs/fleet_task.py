@@ -14,7 +14,7 @@ from gymnasium import spaces
 from quad_envs.checks import check_choice, check_rates
 from quad_envs.controllers import VelocityController
 from quad_envs.model import QuadrotorModel
-from quad_envs.task_kernels import own_observation, reset_rows, step_events
+from quad_envs.task_kernels import own_observation, reset_rows, step_events, step_outcome
 from quad_envs.wind import WIND_MODES, WindModel
 
 ACTION_MODELS = ("motor", "direction")
@@ -316,21 +316,21 @@ class FleetTask:
                 f"action has shape {action.shape[1:] if E == 1 else action.shape}, expected "
                 f"{self.action_space.shape if E == 1 else (E, *self.action_space.shape)}"
             )
-        if not np.isfinite(action).all():
+        if not np.isfinite(action.sum()) and not np.isfinite(action).all():  # one sum: NaN and inf carry through it
             raise ValueError(
                 "action contains NaN or inf: "
                 f"{action.tolist() if action.size <= 64 else 'at ' + str(np.argwhere(~np.isfinite(action))[0])}"
             )
-        commands = np.clip(action, -1.0, 1.0).reshape(E, n, self.action_dim)
         previous_distance = self.distance
 
         wind = self.wind.step(1.0 / self.control_hz, rngs)
         if self.action_model == "motor":
-            self.rotor_thrust = self.model.rotor_thrust(commands)
+            self.rotor_thrust = self.model.rotor_thrust(action.reshape(E, n, 4))  # clipped to [-1, 1] there
             self.physics.advance_motor(self.state, self.alive, self.rotor_thrust, wind, self.substeps)
         else:
+            commands = np.clip(action, -1.0, 1.0).reshape(-1, 3)
             self.controller.plan(
-                commands.reshape(-1, 3), 1.0 / self.control_hz, self.positions.reshape(-1, 3), self.velocities.reshape(-1, 3)
+                commands, 1.0 / self.control_hz, self.positions.reshape(-1, 3), self.velocities.reshape(-1, 3)
             )
             self.rotor_thrust = self.physics.advance_direction(self.state, self.alive, self.controller, wind, self.substeps)
         self.steps += 1
@@ -339,12 +339,16 @@ class FleetTask:
         events = dict(collided=collided, crashed=crashed, pair_distance=pair_distance, tilt=tilt)
         terms, rewards = self.rewards(previous_distance, events)
 
-        if self.collision_mode == "end":
-            terminated = (collided | crashed).any(axis=1)
-        else:
+        if self.collision_mode == "remove":
             for e, i in np.argwhere(collided | crashed):
                 self.alive[e, i] = False
                 self._place(e, i, None)
+        at_target, had_event, success = np.empty((E, n), dtype=bool), np.empty(E, dtype=bool), np.empty(E, dtype=bool)
+        outcome = (collided, crashed, self.target_radius, at_target, had_event, success)
+        step_outcome(self.alive, self.distance, *outcome)
+        if self.collision_mode == "end":
+            terminated = had_event
+        else:
             terminated = ~self.alive.any(axis=1) & ~(self.join_steps[None, :] > self.steps[:, None]).any(axis=1)
         joining = (self.join_steps[None, :] == self.steps[:, None]) & ~terminated[:, None] if self._joins else None
         if joining is not None and joining.any():
@@ -353,9 +357,10 @@ class FleetTask:
                 self._place(e, i, self.starts[e, i])
             self.distance = self.target_distance()
             self.controller.reset(self.positions.reshape(-1, 3), joining.reshape(-1))
+            step_outcome(self.alive, self.distance, *outcome)  # at their targets and success with the joined drones
         truncated = self.steps >= self.max_episode_steps
-        info = self.info(rewards, terms, collided, crashed, pair_collided)
-        info["is_success"] = (info["at_target"] | ~self.alive).all(axis=1) & ~collided.any(axis=1) & self.alive.any(axis=1)
+        info = self.info(rewards, terms, collided, crashed, pair_collided, at_target=at_target)
+        info["is_success"] = success
         return rewards, terminated, truncated, info
 
     def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -396,22 +401,42 @@ class FleetTask:
             collided = self.per_drone(pair_collided) > 0
         return pair_distance, pair_collided, collided, crashed, tilt
 
-    def info(self, rewards, terms, collided, crashed, pair_collided, envs: np.ndarray | None = None) -> dict[str, Any]:
+    def info(
+        self,
+        rewards,
+        terms,
+        collided,
+        crashed,
+        pair_collided,
+        envs: np.ndarray | None = None,
+        at_target: np.ndarray | None = None,
+    ) -> dict[str, Any]:
         """The step's info as arrays with an env axis (E, N, ...); with ``envs``, the state's keys of those envs only."""
-        rows = slice(None) if envs is None else envs
-        alive, distance = np.array(self.alive[rows]), np.array(self.distance[rows])  # copies: the task's arrays move on
-        info = {
+        events = {
             "reward_vector": np.asarray(rewards, dtype=np.float32),
-            "alive": alive,
             "collided": np.asarray(collided, dtype=bool),
             "pair_collided": pair_collided,
             "crashed": np.asarray(crashed, dtype=bool),
+        }
+        info = {**events, **self.state_info(envs, at_target)}
+        for name, value in terms.items():
+            info[f"reward_{name}"] = value
+        return info
+
+    def state_info(self, envs: np.ndarray | None = None, at_target: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """
+        The info's keys that describe the state (``alive``, ``distance_to_target``, ``at_target``, ``positions``,
+        ``rotor_rpm``, ``wind``), new arrays, of every env or of the envs ``envs``.
+
+        :param at_target: the step's, when known (see :func:`~quad_envs.task_kernels.step_outcome`)
+        """
+        rows = slice(None) if envs is None else envs
+        alive, distance = np.array(self.alive[rows]), np.array(self.distance[rows])  # copies: the task's arrays move on
+        return {
+            "alive": alive,
             "distance_to_target": distance,
-            "at_target": alive & (distance < self.target_radius),
+            "at_target": alive & (distance < self.target_radius) if at_target is None else at_target,
             "positions": np.array(self.state[rows, :, 0:3]),
             "rotor_rpm": self.model.rpm(self.rotor_thrust[rows]),
             "wind": np.array(self.wind.velocity[rows]),
         }
-        for name, value in terms.items():
-            info[f"reward_{name}"] = value
-        return info

@@ -86,7 +86,9 @@ class QuadrotorModel:
 
     def rpm(self, rotor_thrust: np.ndarray) -> np.ndarray:
         """Rotor speeds (RPM) that give ``rotor_thrust`` (N)."""
-        return np.sqrt(np.maximum(rotor_thrust, 0.0) / self.kf)
+        rpm = np.maximum(rotor_thrust, 0.0)
+        rpm /= self.kf
+        return np.sqrt(rpm, out=rpm)
 
     def wrench(self, rotor_thrust: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """

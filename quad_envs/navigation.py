@@ -14,18 +14,22 @@ NEIGHBOR_SPEED = 2.0  # m/s: the scale of a neighbour's relative velocity
 _ATTEMPTS = 200  # candidates per point before a start or target draw gives up
 
 
-def draw_separated(rng: np.random.Generator, n: int, low: np.ndarray, high: np.ndarray, separation: float) -> np.ndarray:
+def draw_separated(
+    rng: np.random.Generator, n: int, low: np.ndarray, high: np.ndarray, separation: float, sets: int = 1
+) -> np.ndarray:
     """
     ``n`` points uniform in the box [low, high] and at least ``separation`` apart (rejection sampling: up to 200
-    candidates per point, :func:`~quad_envs.task_kernels.separated_points`). The points and the generator's state
-    afterwards are those of drawing one candidate at a time with ``rng.uniform(low, high)``: a block of draws is
-    taken at once, then the generator is set back and takes just the draws used.
+    candidates per point, :func:`~quad_envs.task_kernels.separated_points`), ``sets`` times one after the other.
+    The points and the generator's state afterwards are those of drawing one candidate at a time with
+    ``rng.uniform(low, high)``: a block of draws is taken at once, then the generator is set back and takes just
+    the draws used.
 
+    :return: (n, 3), or (sets, n, 3) when ``sets`` > 1
     :raises ValueError: when the box cannot hold ``n`` points that far apart
     """
-    points = np.empty((n, 3))
+    points = np.empty((sets, n, 3))
     low, high, bit_generator = np.asarray(low, dtype=float), np.asarray(high, dtype=float), rng.bit_generator
-    size, most = 3 * (n + 8), 3 * n * _ATTEMPTS
+    size, most = 3 * sets * (n + 8), 3 * sets * n * _ATTEMPTS
     while True:
         saved = bit_generator.state
         used = separated_points(rng.random(size), n, low, high, float(separation), _ATTEMPTS, points)
@@ -37,7 +41,7 @@ def draw_separated(rng: np.random.Generator, n: int, low: np.ndarray, high: np.n
         bit_generator.state = saved
         if used >= 0:
             rng.random(used)
-            return points
+            return points if sets > 1 else points[0]
         size = min(4 * size, most)  # the block ran out: again from the same state with a larger one
 
 
@@ -82,14 +86,17 @@ class NavigationTask(FleetTask):
         self.proximity_margin, self.proximity_penalty = float(proximity_margin), float(proximity_penalty)
         self.proximity_horizon = float(proximity_horizon)
         self.collision_penalty = float(collision_penalty)
+        margin, reach = 0.3, self.arena_half_width
+        #: The box starts and targets are drawn in: 0.3 m inside the arena's walls, 0.5 to 1.5 m high.
+        self._start_box = (
+            np.array([-reach + margin, -reach + margin, 0.5]),
+            np.array([reach - margin, reach - margin, min(1.5, self.arena_height - margin)]),
+        )
 
     def draw_starts_and_targets(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        margin = 0.3
-        low = np.array([-self.arena_half_width + margin, -self.arena_half_width + margin, 0.5])
-        high = np.array([self.arena_half_width - margin, self.arena_half_width - margin, min(1.5, self.arena_height - margin)])
+        low, high = self._start_box
         separation = 2.0 * self.safety_radius + self.proximity_margin + 0.1
-        starts = draw_separated(rng, self.n_drones, low, high, separation)
-        targets = draw_separated(rng, self.n_drones, low, high, separation)
+        starts, targets = draw_separated(rng, self.n_drones, low, high, separation, sets=2)
         if self.swap_probability > 0 and rng.random() < self.swap_probability:
             targets = low + high - starts  # the starts mirrored through the centre of the box
         return starts, targets

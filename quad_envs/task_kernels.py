@@ -42,29 +42,19 @@ def own_observation(state, targets, alive, inverse_scale, out):
                 for j in range(15):
                     o[j] = 0.0
                 continue
-            s, t = state[e, i], targets[e, i]
+            s, t, c = state[e, i], targets[e, i], inverse_scale
             x, y, z, w = s[3], s[4], s[5], s[6]
             sine_pitch = 2.0 * (w * y - z * x)
             sine_pitch = 1.0 if sine_pitch > 1.0 else (-1.0 if sine_pitch < -1.0 else sine_pitch)
-            values = (
-                s[0],
-                s[1],
-                s[2],
-                s[7],
-                s[8],
-                s[9],
-                math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-                math.asin(sine_pitch),
-                math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
-                s[10],
-                s[11],
-                s[12],
-                t[0] - s[0],
-                t[1] - s[1],
-                t[2] - s[2],
-            )
-            for j in range(15):
-                o[j] = _clip1(values[j] * inverse_scale[j])
+            # written out value by value: a loop over a tuple of the 15 costs twice as much
+            o[0], o[1], o[2] = _clip1(s[0] * c[0]), _clip1(s[1] * c[1]), _clip1(s[2] * c[2])
+            o[3], o[4], o[5] = _clip1(s[7] * c[3]), _clip1(s[8] * c[4]), _clip1(s[9] * c[5])
+            o[6] = _clip1(math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)) * c[6])
+            o[7] = _clip1(math.asin(sine_pitch) * c[7])
+            o[8] = _clip1(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)) * c[8])
+            o[9], o[10], o[11] = _clip1(s[10] * c[9]), _clip1(s[11] * c[10]), _clip1(s[12] * c[11])
+            o[12], o[13] = _clip1((t[0] - s[0]) * c[12]), _clip1((t[1] - s[1]) * c[13])
+            o[14] = _clip1((t[2] - s[2]) * c[14])
 
 
 @_jit
@@ -167,35 +157,55 @@ def step_events(
                 collided[e, i] = collided[e, j] = True
 
 
+@_jit
+def step_outcome(alive, distance, collided, crashed, target_radius, at_target, had_event, is_success):
+    """
+    Per env what a step's events make of the episode, in one pass over the drones.
+
+    :param at_target: (E, N) out: alive and closer to the target than ``target_radius``
+    :param had_event: (E,) out: some drone collided or crashed
+    :param is_success: (E,) out: some drone alive, every alive one at its target and none collided
+    """
+    for e in range(alive.shape[0]):
+        success, event, flying = True, False, False
+        for i in range(alive.shape[1]):
+            at_target[e, i] = alive[e, i] and distance[e, i] < target_radius
+            flying = flying or alive[e, i]
+            success = success and (at_target[e, i] or not alive[e, i]) and not collided[e, i]
+            event = event or collided[e, i] or crashed[e, i]
+        had_event[e], is_success[e] = event, success and flying
+
+
 @nb.njit(cache=True, error_model="numpy")  # exact arithmetic: the points equal numpy's rng.uniform(low, high)
 def separated_points(uniforms, n, low, high, separation, attempts, out):
     """
-    ``n`` points uniform in the box [low, high] and at least ``separation`` apart into ``out`` (n, 3), from a stream
-    of uniform draws in [0, 1) (``Generator.random``), three per candidate, mapped as ``rng.uniform(low, high)``
-    maps them: each point is the first candidate at least ``separation`` from the points before it, up to
-    ``attempts`` candidates per point.
+    Sets of ``n`` points uniform in the box [low, high] and at least ``separation`` apart into ``out`` (sets, n, 3),
+    one set after the other, from a stream of uniform draws in [0, 1) (``Generator.random``), three per candidate,
+    mapped as ``rng.uniform(low, high)`` maps them: each point is the first candidate at least ``separation`` from
+    the points of its set before it, up to ``attempts`` candidates per point.
 
     :return: the number of draws used; -1 when ``uniforms`` ran out first, -2 when a point found no place
     """
     used = 0
-    for i in range(n):
-        placed = False
-        for _ in range(attempts):
-            if used + 3 > len(uniforms):
-                return -1
-            x = low[0] + (high[0] - low[0]) * uniforms[used]
-            y = low[1] + (high[1] - low[1]) * uniforms[used + 1]
-            z = low[2] + (high[2] - low[2]) * uniforms[used + 2]
-            used += 3
-            nearest = np.inf
-            for j in range(i):
-                nearest = min(nearest, (out[j, 0] - x) ** 2 + (out[j, 1] - y) ** 2 + (out[j, 2] - z) ** 2)
-            if i == 0 or math.sqrt(nearest) >= separation:
-                out[i, 0], out[i, 1], out[i, 2] = x, y, z
-                placed = True
-                break
-        if not placed:
-            return -2
+    for points in out:
+        for i in range(n):
+            placed = False
+            for _ in range(attempts):
+                if used + 3 > len(uniforms):
+                    return -1
+                x = low[0] + (high[0] - low[0]) * uniforms[used]
+                y = low[1] + (high[1] - low[1]) * uniforms[used + 1]
+                z = low[2] + (high[2] - low[2]) * uniforms[used + 2]
+                used += 3
+                nearest = np.inf
+                for j in range(i):
+                    nearest = min(nearest, (points[j, 0] - x) ** 2 + (points[j, 1] - y) ** 2 + (points[j, 2] - z) ** 2)
+                if i == 0 or math.sqrt(nearest) >= separation:
+                    points[i, 0], points[i, 1], points[i, 2] = x, y, z
+                    placed = True
+                    break
+            if not placed:
+                return -2
     return used
 
 

@@ -71,7 +71,7 @@ class WindModel:
         """
         if self._draws is None:
             return self.velocity
-        for e in np.flatnonzero(self._next_draw >= _BLOCK):
+        for e in np.flatnonzero(self._next_draw >= _BLOCK) if self._next_draw.max() >= _BLOCK else ():
             if self.mode == "gusts":  # per step: an arrival test and a direction
                 self._draws[e] = rngs[e].random((_BLOCK, 2))
             else:

@@ -406,6 +406,28 @@ def test_compiled_start_sampler_draws_as_numpy_one_candidate_at_a_time():
         ours, theirs = np.random.default_rng(seed), np.random.default_rng(seed)
         np.testing.assert_array_equal(draw_separated(ours, n, low, high, 0.5), reference(theirs, n, low, high, 0.5))
         assert ours.random() == theirs.random()  # and the generator is left where numpy leaves it
+        two_sets = draw_separated(ours, n, low, high, 0.5, sets=2)  # one block for both, as two draws one by one
+        np.testing.assert_array_equal(two_sets[0], reference(theirs, n, low, high, 0.5))
+        np.testing.assert_array_equal(two_sets[1], reference(theirs, n, low, high, 0.5))
+        assert ours.random() == theirs.random()
+
+
+def test_compiled_step_outcome_equals_its_numpy_reference():
+    from quad_envs.task_kernels import step_outcome
+
+    rng = np.random.default_rng(3)
+    E, n = 200, 5
+    alive, collided, crashed = rng.random((3, E, n)) < np.array([0.8, 0.05, 0.05])[:, None, None]
+    alive[:10] = False  # envs with no drone left
+    distance = rng.uniform(0.0, 0.3, (E, n))
+    at_target, had_event, success = np.empty((E, n), bool), np.empty(E, bool), np.empty(E, bool)
+    step_outcome(alive, distance, collided, crashed, 0.15, at_target, had_event, success)
+    expected_at_target = alive & (distance < 0.15)
+    np.testing.assert_array_equal(at_target, expected_at_target)
+    np.testing.assert_array_equal(had_event, (collided | crashed).any(axis=1))
+    expected = (expected_at_target | ~alive).all(axis=1) & ~collided.any(axis=1) & alive.any(axis=1)
+    np.testing.assert_array_equal(success, expected)
+    assert 0 < expected.sum() < E  # both outcomes occur
 
 
 @pytest.mark.parametrize("horizon", [0.0, 0.6])
