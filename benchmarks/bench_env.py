@@ -67,10 +67,10 @@ def batched_drone_steps_per_cpu_second(n_envs: int, n_drones: int, action_model:
     start = time.process_time()
     env.step(action)
     first = time.process_time() - start
-    for _ in range(3):
+    for _ in range(env.unwrapped.max_episode_steps):  # past the first episodes, which all start (and may end) at once
         env.step(action)
     steps, start = 0, time.process_time()
-    while steps < 5 or time.process_time() - start < 0.3:  # at least 0.3 CPU-seconds per sample: a few hundred resets
+    while steps < 5 or time.process_time() - start < 0.5:  # at least 0.5 CPU-seconds per sample: hundreds of resets
         env.step(action)
         steps += 1
     return steps * n_envs * n_drones / (time.process_time() - start), first
