@@ -14,7 +14,7 @@ from gymnasium import spaces
 from quad_envs.checks import check_choice, check_rates
 from quad_envs.controllers import VelocityController
 from quad_envs.model import QuadrotorModel
-from quad_envs.task_kernels import own_observation, reset_rows, step_events, step_outcome
+from quad_envs.task_kernels import own_observation, reset_rows, state_rows, step_events, step_outcome
 from quad_envs.wind import WIND_MODES, WindModel
 
 ACTION_MODELS = ("motor", "direction")
@@ -120,6 +120,7 @@ class FleetTask:
         self.starts = np.zeros((E, n, 3))
         self.rotor_thrust = np.zeros((E, n, 4))
         self.steps = np.zeros(E, dtype=int)
+        self._all_envs = np.arange(E)
         self.distance = np.zeros((E, n))
 
     @staticmethod
@@ -222,13 +223,9 @@ class FleetTask:
         and vector to its target, scaled and clipped (:func:`~quad_envs.task_kernels.own_observation`), in the first
         15 of the D values a drone has in the observation space.
         """
-        state, targets, alive = (
-            (self.state, self.targets, self.alive)
-            if envs is None
-            else (self.state[envs], self.targets[envs], self.alive[envs])
-        )
-        out = np.empty((len(state), self.n_drones, self.observation_space.shape[0] // self.n_drones), dtype=np.float32)
-        own_observation(state, targets, alive, self._inverse_obs_scale, out)
+        rows = self._all_envs if envs is None else np.asarray(envs, dtype=np.int64)
+        out = np.empty((len(rows), self.n_drones, self.observation_space.shape[0] // self.n_drones), dtype=np.float32)
+        own_observation(self.state, self.targets, self.alive, self._inverse_obs_scale, rows, out)
         return out
 
     def flat_observation(self, envs: np.ndarray | None = None) -> np.ndarray:
@@ -426,17 +423,27 @@ class FleetTask:
     def state_info(self, envs: np.ndarray | None = None, at_target: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """
         The info's keys that describe the state (``alive``, ``distance_to_target``, ``at_target``, ``positions``,
-        ``rotor_rpm``, ``wind``), new arrays, of every env or of the envs ``envs``.
+        ``rotor_rpm``, ``wind``), new arrays, of every env or of the envs ``envs``
+        (:func:`~quad_envs.task_kernels.state_rows`).
 
         :param at_target: the step's, when known (see :func:`~quad_envs.task_kernels.step_outcome`)
         """
-        rows = slice(None) if envs is None else envs
-        alive, distance = np.array(self.alive[rows]), np.array(self.distance[rows])  # copies: the task's arrays move on
-        return {
-            "alive": alive,
-            "distance_to_target": distance,
-            "at_target": alive & (distance < self.target_radius) if at_target is None else at_target,
-            "positions": np.array(self.state[rows, :, 0:3]),
-            "rotor_rpm": self.model.rpm(self.rotor_thrust[rows]),
-            "wind": np.array(self.wind.velocity[rows]),
-        }
+        rows = self._all_envs if envs is None else np.asarray(envs, dtype=np.int64)
+        k, n = len(rows), self.n_drones
+        out = (
+            np.empty((k, n), dtype=bool),
+            np.empty((k, n)),
+            np.empty((k, n), dtype=bool),
+            np.empty((k, n, 3)),
+            np.empty((k, n, 4)),
+            np.empty((k, n, 3)),
+        )
+        velocity = self.wind.velocity
+        state_rows(
+            rows, self.state, self.alive, self.distance, self.rotor_thrust, velocity, self.target_radius, self.model.kf, out
+        )
+        keys = ("alive", "distance_to_target", "at_target", "positions", "rotor_rpm", "wind")
+        info = dict(zip(keys, out))
+        if at_target is not None:
+            info["at_target"] = at_target
+        return info

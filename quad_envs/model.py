@@ -1,10 +1,8 @@
 """The quadrotor: a Crazyflie-2.x-class X-frame, its rotor mixer and its known values."""
 
-import math
 from dataclasses import dataclass
 from functools import cached_property
 
-import numba as nb
 import numpy as np
 
 
@@ -88,10 +86,7 @@ class QuadrotorModel:
 
     def rpm(self, rotor_thrust: np.ndarray) -> np.ndarray:
         """Rotor speeds (RPM) that give ``rotor_thrust`` (N)."""
-        thrust = np.ascontiguousarray(rotor_thrust, dtype=float)
-        rpm = np.empty_like(thrust)
-        _rpm(thrust.reshape(-1), float(self.kf), rpm.reshape(-1))
-        return rpm
+        return np.sqrt(np.maximum(rotor_thrust, 0.0) / self.kf)  # also, in one pass, task_kernels.rotor_speed
 
     def wrench(self, rotor_thrust: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """
@@ -102,10 +97,3 @@ class QuadrotorModel:
         """
         wrench = rotor_thrust @ self.allocation.T
         return wrench[:, 0], wrench[:, 1:]
-
-
-@nb.njit(cache=True)  # exact arithmetic: equal to np.sqrt(np.maximum(thrust, 0.0) / kf), in one pass
-def _rpm(thrust, kf, out):
-    for m in range(len(thrust)):
-        t = thrust[m] if not thrust[m] <= 0.0 else 0.0  # as np.maximum: NaN kept, -0.0 to 0.0
-        out[m] = math.sqrt(t / kf)

@@ -135,8 +135,8 @@ class NavigationTask(FleetTask):
         """(E, N, 15 + 6 k): the own state and the relative positions and velocities of the k nearest drones."""
         out = super().observation(envs)
         if self.observe_neighbors > 0:
-            state, alive = (self.state, self.alive) if envs is None else (self.state[envs], self.alive[envs])
-            neighbor_observation(state, alive, self.observe_neighbors, NEIGHBOR_RANGE, NEIGHBOR_SPEED, out)
+            rows = self._all_envs if envs is None else np.asarray(envs, dtype=np.int64)
+            neighbor_observation(self.state, self.alive, self.observe_neighbors, NEIGHBOR_RANGE, NEIGHBOR_SPEED, rows, out)
         return out
 
     def scripted_actions(self) -> np.ndarray:

@@ -24,20 +24,22 @@ def _clip1(value):
 
 
 @_jit
-def own_observation(state, targets, alive, inverse_scale, out):
+def own_observation(state, targets, alive, inverse_scale, rows, out):
     """
-    Per drone position, velocity, roll/pitch/yaw, angular rate and vector to its target, times ``inverse_scale``
-    and clipped, into ``out[..., :15]`` (zeros for drones not alive).
+    Per drone of the envs ``rows`` its position, velocity, roll/pitch/yaw, angular rate and vector to its target,
+    times ``inverse_scale`` and clipped, into ``out[k, :, :15]`` for env ``rows[k]`` (zeros for drones not alive).
 
     :param state: (E, N, 13)
     :param targets: (E, N, 3)
     :param alive: (E, N)
     :param inverse_scale: (15,)
-    :param out: (E, N, D >= 15), float32
+    :param rows: (K,) env indices
+    :param out: (K, N, D >= 15), float32
     """
-    for e in range(state.shape[0]):
+    for k in range(len(rows)):
+        e = rows[k]
         for i in range(state.shape[1]):
-            o = out[e, i]
+            o = out[k, i]
             if not alive[e, i]:
                 for j in range(15):
                     o[j] = 0.0
@@ -58,21 +60,23 @@ def own_observation(state, targets, alive, inverse_scale, out):
 
 
 @_jit
-def neighbor_observation(state, alive, k, position_scale, velocity_scale, out):
+def neighbor_observation(state, alive, k, position_scale, velocity_scale, rows, out):
     """
-    Per drone the positions and velocities relative to its ``k`` nearest alive other drones, nearest first (ties
-    by index), over the scales and clipped, into ``out[..., 15:15 + 6 k]``; an absent neighbour reads as
-    ``position_scale`` away on every axis and at rest; drones not alive have zeros.
+    Per drone of the envs ``rows`` the positions and velocities relative to its ``k`` nearest alive other drones,
+    nearest first (ties by index), over the scales and clipped, into ``out[r, :, 15:15 + 6 k]`` for env ``rows[r]``;
+    an absent neighbour reads as ``position_scale`` away on every axis and at rest; drones not alive have zeros.
 
     :param state: (E, N, 13)
     :param alive: (E, N)
-    :param out: (E, N, 15 + 6 k), float32
+    :param rows: (K,) env indices
+    :param out: (K, N, 15 + 6 k), float32
     """
     n = state.shape[1]
     distance = np.empty(n)
-    for e in range(state.shape[0]):
+    for r in range(len(rows)):
+        e = rows[r]
         for i in range(n):
-            o = out[e, i]
+            o = out[r, i]
             if not alive[e, i]:
                 for j in range(15, 15 + 6 * k):
                     o[j] = 0.0
@@ -174,6 +178,33 @@ def step_outcome(alive, distance, collided, crashed, target_radius, at_target, h
             success = success and (at_target[e, i] or not alive[e, i]) and not collided[e, i]
             event = event or collided[e, i] or crashed[e, i]
         had_event[e], is_success[e] = event, success and flying
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")  # exact arithmetic, as numpy's
+def rotor_speed(thrust, kf):
+    """The rotor speed that gives ``thrust``: ``np.sqrt(np.maximum(thrust, 0.0) / kf)`` (NaN kept, -0.0 to 0.0)."""
+    return math.sqrt((thrust if not thrust <= 0.0 else 0.0) / kf)
+
+
+@nb.njit(cache=True, error_model="numpy")  # exact arithmetic: copies, a comparison and the rotor speeds
+def state_rows(rows, state, alive, distance, rotor_thrust, wind, target_radius, kf, out):
+    """
+    The info's state arrays of the envs ``rows``, row k from env ``rows[k]``, in one pass into the arrays of ``out``:
+    ``alive`` (K, N), ``distance_to_target`` (K, N), ``at_target`` (K, N), ``positions`` (K, N, 3), ``rotor_rpm``
+    (K, N, 4) (:func:`rotor_speed`) and ``wind`` (K, N, 3).
+    """
+    out_alive, out_distance, out_at_target, out_positions, out_rpm, out_wind = out
+    for k in range(len(rows)):
+        e = rows[k]
+        for i in range(state.shape[1]):
+            out_alive[k, i] = alive[e, i]
+            out_distance[k, i] = distance[e, i]
+            out_at_target[k, i] = alive[e, i] and distance[e, i] < target_radius
+            for a in range(3):
+                out_positions[k, i, a] = state[e, i, a]
+                out_wind[k, i, a] = wind[e, i, a]
+            for r in range(4):
+                out_rpm[k, i, r] = rotor_speed(rotor_thrust[e, i, r], kf)
 
 
 @nb.njit(cache=True, error_model="numpy")  # exact arithmetic: the points equal numpy's rng.uniform(low, high)

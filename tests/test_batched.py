@@ -412,6 +412,39 @@ def test_compiled_start_sampler_draws_as_numpy_one_candidate_at_a_time():
         assert ours.random() == theirs.random()
 
 
+def test_compiled_state_rows_equal_their_numpy_reference():
+    from quad_envs.model import QuadrotorModel
+    from quad_envs.task_kernels import state_rows
+
+    rng, model = np.random.default_rng(4), QuadrotorModel()
+    E, n = 30, 3
+    state, wind = rng.normal(size=(E, n, 13)), rng.normal(size=(E, n, 3))
+    alive, distance = rng.random((E, n)) < 0.7, rng.uniform(0.0, 0.3, (E, n))
+    thrust = rng.normal(0.1, 0.1, (E, n, 4))
+    thrust[0, 0] = np.nan, -0.0, np.inf, 0.0
+    rows = np.array([0, 7, 3, 29])
+    out = (
+        np.empty((4, n), bool),
+        np.empty((4, n)),
+        np.empty((4, n), bool),
+        np.empty((4, n, 3)),
+        np.empty((4, n, 4)),
+        np.empty((4, n, 3)),
+    )
+    state_rows(rows, state, alive, distance, thrust, wind, 0.15, model.kf, out)
+    expected = (
+        alive[rows],
+        distance[rows],
+        alive[rows] & (distance[rows] < 0.15),
+        state[rows, :, 0:3],
+        model.rpm(thrust[rows]),  # the numpy formula, bit for bit
+        wind[rows],
+    )
+    for ours, theirs in zip(out, expected):
+        np.testing.assert_array_equal(ours, theirs)
+    np.testing.assert_array_equal(out[4][0, 0], [np.nan, 0.0, np.inf, 0.0])
+
+
 def test_compiled_step_outcome_equals_its_numpy_reference():
     from quad_envs.task_kernels import step_outcome
 

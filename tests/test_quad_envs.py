@@ -111,12 +111,6 @@ def test_model_known_values():
     assert model.hover_rpm == pytest.approx(14_470, rel=2e-3)
     assert model.max_rpm == pytest.approx(21_700, rel=2e-3)
     assert 4 * model.kf * model.max_rpm**2 == pytest.approx(2.25 * model.mass * G, rel=1e-9)
-    thrust = np.random.default_rng(0).normal(0.1, 0.1, (64, 3, 4))
-    thrust[0, 0] = np.nan, -0.0, np.inf, 0.0
-    rpm = model.rpm(thrust[:, 1:])  # a view, not contiguous
-    np.testing.assert_array_equal(rpm, np.sqrt(np.maximum(thrust[:, 1:], 0.0) / model.kf))  # the compiled loop, exactly
-    np.testing.assert_array_equal(model.rpm(thrust)[0, 0], [np.nan, 0.0, np.inf, 0.0])
-    assert model.rpm(model.max_rotor_thrust) == pytest.approx(model.max_rpm, rel=1e-12)
 
 
 def test_hover_rpm_holds_altitude():
