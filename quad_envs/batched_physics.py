@@ -232,6 +232,17 @@ def _pack_direction(state, alive, force, attitude, wind, buf):
 _NO_TUPLE = (0.0,) * 16
 
 
+_CONSTANTS: dict[tuple, tuple[tuple[float, ...], ...]] = {}
+
+
+def _constants(*arrays: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    """The arrays as tuples of floats (the kernel's fixed-size constants), kept by their shapes and values."""
+    key = tuple((np.shape(array), np.asarray(array, dtype=float).tobytes()) for array in arrays)
+    if key not in _CONSTANTS:
+        _CONSTANTS[key] = tuple(tuple(float(v) for v in np.ravel(array)) for array in arrays)
+    return _CONSTANTS[key]
+
+
 def advance_motor(state, alive, rotor_thrust, wind, substeps, dt, mass, inertia, gravity, drag, allocation) -> None:
     """
     One control step of rotor commands for every alive drone: thrusts and drag held over the ``substeps``.
@@ -279,7 +290,7 @@ def advance_direction(
     buf = np.empty(-(-len(state) // LANES) * _ROWS * LANES)
     _pack_direction(state, alive, force, attitude, wind, buf)
     ix, iy, iz = inertia
-    a, x, g = (tuple(float(v) for v in np.ravel(array)) for array in (allocation, mixer, torque_gains))
+    a, x, g = _constants(allocation, mixer, torque_gains)
     _integrate_direction(buf, substeps, dt, mass, ix, iy, iz, gravity, drag, a, x, g, max_thrust)
     _unpack(buf, _STATE, state)
     _unpack(buf, _ROTOR, rotor_thrust)

@@ -106,10 +106,10 @@ class VelocityController:
             ]
         )
         plan_drones(
-            np.ascontiguousarray(command, dtype=float),
+            np.asarray(command, dtype=float),
             dt,
-            np.ascontiguousarray(pos),
-            np.ascontiguousarray(vel),
+            np.asarray(pos, dtype=float),  # views of the state are read as they are, not copied
+            np.asarray(vel, dtype=float),
             self.max_speed,
             self.kp,
             self.kv,
