@@ -355,6 +355,10 @@ def test_drones_join_during_the_episode():
     assert info["alive"].tolist() == [True, False] and np.all(obs[15:] == 0)
     alive = [env.step(np.zeros(6, dtype=np.float32))[4]["alive"].tolist() for _ in range(6)]
     assert alive[3] == [True, False] and alive[4] == [True, True]
+    # a drone that joins at its target is at its target from the step it joins
+    env.reset(seed=0, options=dict(starts=[[0.0, 0.0, 1.0], [0.8, 0.0, 1.0]], targets=[[0.0, 0.0, 1.0], [0.8, 0.0, 1.0]]))
+    at_target = [env.step(np.zeros(6, dtype=np.float32))[4]["at_target"].tolist() for _ in range(5)]
+    assert at_target[3] == [True, False] and at_target[4] == [True, True]
 
 
 def test_crash_on_the_ground_terminates():
