@@ -340,8 +340,8 @@ class FleetTask:
             for e, i in np.argwhere(collided | crashed):
                 self.alive[e, i] = False
                 self._place(e, i, None)
-        at_target, had_event, success = np.empty((E, n), dtype=bool), np.empty(E, dtype=bool), np.empty(E, dtype=bool)
-        outcome = (collided, crashed, self.target_radius, at_target, had_event, success)
+        had_event, success = np.empty(E, dtype=bool), np.empty(E, dtype=bool)
+        outcome = (collided, crashed, self.target_radius, had_event, success)
         step_outcome(self.alive, self.distance, *outcome)
         if self.collision_mode == "end":
             terminated = had_event
@@ -354,9 +354,9 @@ class FleetTask:
                 self._place(e, i, self.starts[e, i])
             self.distance = self.target_distance()
             self.controller.reset(self.positions.reshape(-1, 3), joining.reshape(-1))
-            step_outcome(self.alive, self.distance, *outcome)  # at their targets and success with the joined drones
+            step_outcome(self.alive, self.distance, *outcome)  # success with the joined drones
         truncated = self.steps >= self.max_episode_steps
-        info = self.info(rewards, terms, collided, crashed, pair_collided, at_target=at_target)
+        info = self.info(rewards, terms, collided, crashed, pair_collided)
         info["is_success"] = success
         return rewards, terminated, truncated, info
 
@@ -398,16 +398,7 @@ class FleetTask:
             collided = self.per_drone(pair_collided) > 0
         return pair_distance, pair_collided, collided, crashed, tilt
 
-    def info(
-        self,
-        rewards,
-        terms,
-        collided,
-        crashed,
-        pair_collided,
-        envs: np.ndarray | None = None,
-        at_target: np.ndarray | None = None,
-    ) -> dict[str, Any]:
+    def info(self, rewards, terms, collided, crashed, pair_collided, envs: np.ndarray | None = None) -> dict[str, Any]:
         """The step's info as arrays with an env axis (E, N, ...); with ``envs``, the state's keys of those envs only."""
         events = {
             "reward_vector": np.asarray(rewards, dtype=np.float32),
@@ -415,18 +406,16 @@ class FleetTask:
             "pair_collided": pair_collided,
             "crashed": np.asarray(crashed, dtype=bool),
         }
-        info = {**events, **self.state_info(envs, at_target)}
+        info = {**events, **self.state_info(envs)}
         for name, value in terms.items():
             info[f"reward_{name}"] = value
         return info
 
-    def state_info(self, envs: np.ndarray | None = None, at_target: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    def state_info(self, envs: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """
         The info's keys that describe the state (``alive``, ``distance_to_target``, ``at_target``, ``positions``,
         ``rotor_rpm``, ``wind``), new arrays, of every env or of the envs ``envs``
         (:func:`~quad_envs.task_kernels.state_rows`).
-
-        :param at_target: the step's, when known (see :func:`~quad_envs.task_kernels.step_outcome`)
         """
         rows = self._all_envs if envs is None else np.asarray(envs, dtype=np.int64)
         k, n = len(rows), self.n_drones
@@ -442,8 +431,4 @@ class FleetTask:
         state_rows(
             rows, self.state, self.alive, self.distance, self.rotor_thrust, velocity, self.target_radius, self.model.kf, out
         )
-        keys = ("alive", "distance_to_target", "at_target", "positions", "rotor_rpm", "wind")
-        info = dict(zip(keys, out))
-        if at_target is not None:
-            info["at_target"] = at_target
-        return info
+        return dict(zip(("alive", "distance_to_target", "at_target", "positions", "rotor_rpm", "wind"), out))

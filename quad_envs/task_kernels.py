@@ -162,20 +162,20 @@ def step_events(
 
 
 @_jit
-def step_outcome(alive, distance, collided, crashed, target_radius, at_target, had_event, is_success):
+def step_outcome(alive, distance, collided, crashed, target_radius, had_event, is_success):
     """
     Per env what a step's events make of the episode, in one pass over the drones.
 
-    :param at_target: (E, N) out: alive and closer to the target than ``target_radius``
     :param had_event: (E,) out: some drone collided or crashed
-    :param is_success: (E,) out: some drone alive, every alive one at its target and none collided
+    :param is_success: (E,) out: some drone alive, every alive one closer to its target than ``target_radius``, none
+        collided
     """
     for e in range(alive.shape[0]):
         success, event, flying = True, False, False
         for i in range(alive.shape[1]):
-            at_target[e, i] = alive[e, i] and distance[e, i] < target_radius
+            at_target = alive[e, i] and distance[e, i] < target_radius
             flying = flying or alive[e, i]
-            success = success and (at_target[e, i] or not alive[e, i]) and not collided[e, i]
+            success = success and (at_target or not alive[e, i]) and not collided[e, i]
             event = event or collided[e, i] or crashed[e, i]
         had_event[e], is_success[e] = event, success and flying
 

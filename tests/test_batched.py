@@ -453,10 +453,9 @@ def test_compiled_step_outcome_equals_its_numpy_reference():
     alive, collided, crashed = rng.random((3, E, n)) < np.array([0.8, 0.05, 0.05])[:, None, None]
     alive[:10] = False  # envs with no drone left
     distance = rng.uniform(0.0, 0.3, (E, n))
-    at_target, had_event, success = np.empty((E, n), bool), np.empty(E, bool), np.empty(E, bool)
-    step_outcome(alive, distance, collided, crashed, 0.15, at_target, had_event, success)
+    had_event, success = np.empty(E, bool), np.empty(E, bool)
+    step_outcome(alive, distance, collided, crashed, 0.15, had_event, success)
     expected_at_target = alive & (distance < 0.15)
-    np.testing.assert_array_equal(at_target, expected_at_target)
     np.testing.assert_array_equal(had_event, (collided | crashed).any(axis=1))
     expected = (expected_at_target | ~alive).all(axis=1) & ~collided.any(axis=1) & alive.any(axis=1)
     np.testing.assert_array_equal(success, expected)
