@@ -283,17 +283,15 @@ class FleetTask:
         )
         self.wind.reset(envs, rngs)
 
-    def reset_info(self, envs: np.ndarray | None = None) -> dict[str, Any]:
-        """The info of a reset: as a step's with zero rewards and no events (of the envs ``envs`` only, in order)."""
-        n = self.n_envs if envs is None else len(envs)
-        none = np.zeros((n, self.n_drones), dtype=bool)
+    def reset_info(self) -> dict[str, Any]:
+        """The info of a reset: as a step's with zero rewards and no events."""
+        none = np.zeros((self.n_envs, self.n_drones), dtype=bool)
         return self.info(
-            np.zeros((n, self.n_drones), dtype=np.float32),
+            np.zeros((self.n_envs, self.n_drones), dtype=np.float32),
             {},
             none,
             none,
-            np.zeros((n, len(self.pair_rows)), dtype=bool),
-            envs,
+            np.zeros((self.n_envs, len(self.pair_rows)), dtype=bool),
         )
 
     def step(
@@ -398,27 +396,25 @@ class FleetTask:
             collided = self.per_drone(pair_collided) > 0
         return pair_distance, pair_collided, collided, crashed, tilt
 
-    def info(self, rewards, terms, collided, crashed, pair_collided, envs: np.ndarray | None = None) -> dict[str, Any]:
-        """The step's info as arrays with an env axis (E, N, ...); with ``envs``, the state's keys of those envs only."""
+    def info(self, rewards, terms, collided, crashed, pair_collided) -> dict[str, Any]:
+        """The step's info as arrays with an env axis (E, N, ...)."""
         events = {
             "reward_vector": np.asarray(rewards, dtype=np.float32),
             "collided": np.asarray(collided, dtype=bool),
             "pair_collided": pair_collided,
             "crashed": np.asarray(crashed, dtype=bool),
         }
-        info = {**events, **self.state_info(envs)}
+        info = {**events, **self.state_info()}
         for name, value in terms.items():
             info[f"reward_{name}"] = value
         return info
 
-    def state_info(self, envs: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    def state_info(self) -> dict[str, np.ndarray]:
         """
         The info's keys that describe the state (``alive``, ``distance_to_target``, ``at_target``, ``positions``,
-        ``rotor_rpm``, ``wind``), new arrays, of every env or of the envs ``envs``
-        (:func:`~quad_envs.task_kernels.state_rows`).
+        ``rotor_rpm``, ``wind``), new arrays with an env axis (:func:`~quad_envs.task_kernels.state_rows`).
         """
-        rows = self._all_envs if envs is None else np.asarray(envs, dtype=np.int64)
-        k, n = len(rows), self.n_drones
+        k, n = self.n_envs, self.n_drones
         out = (
             np.empty((k, n), dtype=bool),
             np.empty((k, n)),
@@ -429,6 +425,14 @@ class FleetTask:
         )
         velocity = self.wind.velocity
         state_rows(
-            rows, self.state, self.alive, self.distance, self.rotor_thrust, velocity, self.target_radius, self.model.kf, out
+            self._all_envs,
+            self.state,
+            self.alive,
+            self.distance,
+            self.rotor_thrust,
+            velocity,
+            self.target_radius,
+            self.model.kf,
+            out,
         )
         return dict(zip(("alive", "distance_to_target", "at_target", "positions", "rotor_rpm", "wind"), out))
