@@ -5,6 +5,7 @@ env (:class:`quad_envs.bullet.BulletPhysics`), the compiled batch for many
 (:class:`quad_envs.batched_physics.BatchedPhysics`); the task is the same whichever steps it.
 """
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -14,7 +15,14 @@ from gymnasium import spaces
 from quad_envs.checks import check_choice, check_rates
 from quad_envs.controllers import VelocityController
 from quad_envs.model import QuadrotorModel
-from quad_envs.task_kernels import own_observation, reset_rows, state_rows, step_events, step_outcome
+from quad_envs.task_kernels import (
+    clipped_commands,
+    own_observation,
+    reset_rows,
+    state_rows,
+    step_events,
+    step_outcome,
+)
 from quad_envs.wind import WIND_MODES, WindModel
 
 ACTION_MODELS = ("motor", "direction")
@@ -23,6 +31,8 @@ COLLISION_MODELS = ("sphere", "bullet", "both")
 OBS_PER_DRONE = 15
 #: The state row of a drone that does not fly (removed or not yet joined): at the origin, level, at rest.
 PARKED_ROW = np.array([0.0] * 6 + [1.0] + [0.0] * 6)
+#: The info's keys that describe the state (:meth:`FleetTask.state_info`), in the order of ``state_rows``' ``out``.
+STATE_KEYS = ("alive", "distance_to_target", "at_target", "positions", "rotor_rpm", "wind")
 
 
 class FleetTask:
@@ -93,6 +103,7 @@ class FleetTask:
         self._joins = bool(self.join_steps.any())  # some drone joins during the episode
 
         self.action_dim = 4 if action_model == "motor" else 3
+        self._half_max_thrust = 0.5 * self.model.max_rotor_thrust  # as QuadrotorModel.rotor_thrust computes it
         self.action_space = spaces.Box(-1.0, 1.0, (n * self.action_dim,), dtype=np.float32)
         self.observation_space = spaces.Box(-1.0, 1.0, (n * OBS_PER_DRONE,), dtype=np.float32)
         self.reward_space = spaces.Box(-np.inf, np.inf, (n,), dtype=np.float32)
@@ -122,6 +133,7 @@ class FleetTask:
         self.steps = np.zeros(E, dtype=int)
         self._all_envs = np.arange(E)
         self.distance = np.zeros((E, n))
+        self._terms: tuple[tuple[str, ...], np.ndarray] = ((), np.zeros((0, E, n)))  # the last step's (rewards)
 
     @staticmethod
     def validate(
@@ -175,15 +187,19 @@ class FleetTask:
 
     def rewards(
         self, previous_distance: np.ndarray, events: dict[str, np.ndarray]
-    ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
         """
-        The step's reward terms (:meth:`reward_terms`, zero for drones not alive) and their sum per drone, (E, N)
-        float32; a task may compute both at once instead.
+        The step's reward terms (:meth:`reward_terms`, zero for drones not alive) and their sum per drone; a task may
+        compute both at once instead.
+
+        :return: the terms' names, the terms (T, E, N) in one array and their sums (E, N) float32
         """
+        shape = (self.n_envs, self.n_drones)
         terms = self.reward_terms(previous_distance, events)
+        block = np.array([np.broadcast_to(value, shape) for value in terms.values()], dtype=float).reshape(-1, *shape)
         if not self.alive.all():
-            terms = {name: np.where(self.alive, value, 0.0) for name, value in terms.items()}
-        return terms, sum(terms.values(), np.zeros((self.n_envs, self.n_drones))).astype(np.float32)
+            block = np.where(self.alive, block, 0.0)
+        return tuple(terms), block, sum(block, np.zeros(shape)).astype(np.float32)
 
     # ------------------------------------------------------------------ state
 
@@ -305,13 +321,18 @@ class FleetTask:
         :return: reward vectors (E, N) float32, terminated (E,), truncated (E,) and the info arrays
         """
         E, n = self.n_envs, self.n_drones
-        action = np.asarray(action, dtype=np.float64)
+        action = np.asarray(action)
+        if action.dtype.kind != "f":
+            action = action.astype(np.float64)
         if action.shape != (E, *self.action_space.shape):
             raise ValueError(
                 f"action has shape {action.shape[1:] if E == 1 else action.shape}, expected "
                 f"{self.action_space.shape if E == 1 else (E, *self.action_space.shape)}"
             )
-        if not np.isfinite(action.sum()) and not np.isfinite(action).all():  # one sum: NaN and inf carry through it
+        motor = self.action_model == "motor"
+        commands = np.empty(action.shape)  # clipped, in float64; with rotor commands their thrusts
+        total = clipped_commands(action, motor, self._half_max_thrust, commands)
+        if not math.isfinite(total) and not np.isfinite(action).all():  # one sum: NaN and inf carry through it
             raise ValueError(
                 "action contains NaN or inf: "
                 f"{action.tolist() if action.size <= 64 else 'at ' + str(np.argwhere(~np.isfinite(action))[0])}"
@@ -319,11 +340,11 @@ class FleetTask:
         previous_distance = self.distance
 
         wind = self.wind.step(1.0 / self.control_hz, rngs)
-        if self.action_model == "motor":
-            self.rotor_thrust = self.model.rotor_thrust(action.reshape(E, n, 4))  # clipped to [-1, 1] there
+        if motor:
+            self.rotor_thrust = commands.reshape(E, n, 4)
             self.physics.advance_motor(self.state, self.alive, self.rotor_thrust, wind, self.substeps)
         else:
-            commands = np.clip(action, -1.0, 1.0).reshape(-1, 3)
+            commands = commands.reshape(-1, 3)
             self.controller.plan(
                 commands, 1.0 / self.control_hz, self.positions.reshape(-1, 3), self.velocities.reshape(-1, 3)
             )
@@ -332,7 +353,7 @@ class FleetTask:
 
         pair_distance, pair_collided, collided, crashed, tilt = self.events()
         events = dict(collided=collided, crashed=crashed, pair_distance=pair_distance, tilt=tilt)
-        terms, rewards = self.rewards(previous_distance, events)
+        names, terms, rewards = self.rewards(previous_distance, events)
 
         if self.collision_mode == "remove":
             for e, i in np.argwhere(collided | crashed):
@@ -354,8 +375,9 @@ class FleetTask:
             self.controller.reset(self.positions.reshape(-1, 3), joining.reshape(-1))
             step_outcome(self.alive, self.distance, *outcome)  # success with the joined drones
         truncated = self.steps >= self.max_episode_steps
-        info = self.info(rewards, terms, collided, crashed, pair_collided)
+        info = self.info(rewards, dict(zip(names, terms)), collided, crashed, pair_collided)
         info["is_success"] = success
+        self._terms = names, terms
         return rewards, terminated, truncated, info
 
     def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -414,25 +436,33 @@ class FleetTask:
         The info's keys that describe the state (``alive``, ``distance_to_target``, ``at_target``, ``positions``,
         ``rotor_rpm``, ``wind``), new arrays with an env axis (:func:`~quad_envs.task_kernels.state_rows`).
         """
-        k, n = self.n_envs, self.n_drones
-        out = (
-            np.empty((k, n), dtype=bool),
-            np.empty((k, n)),
-            np.empty((k, n), dtype=bool),
-            np.empty((k, n, 3)),
-            np.empty((k, n, 4)),
-            np.empty((k, n, 3)),
-        )
-        velocity = self.wind.velocity
-        state_rows(
-            self._all_envs,
-            self.state,
-            self.alive,
-            self.distance,
-            self.rotor_thrust,
-            velocity,
-            self.target_radius,
-            self.model.kf,
-            out,
-        )
-        return dict(zip(("alive", "distance_to_target", "at_target", "positions", "rotor_rpm", "wind"), out))
+        E, n = self.n_envs, self.n_drones
+        shapes = ((E, n, bool), (E, n, float), (E, n, bool), (E, n, 3, float), (E, n, 4, float), (E, n, 3, float))
+        out = {key: np.empty(shape[:-1], dtype=shape[-1]) for key, shape in zip(STATE_KEYS, shapes)}
+        self._write_state_rows(self._all_envs, out)
+        return out
+
+    def _write_state_rows(self, rows: np.ndarray, out: dict[str, np.ndarray]) -> None:
+        """The state's keys of the envs ``rows`` into those rows of the arrays ``out[key]``."""
+        arrays = tuple(out[key] for key in STATE_KEYS)
+        velocity, kf = self.wind.velocity, self.model.kf
+        state_rows(rows, self.state, self.alive, self.distance, self.rotor_thrust, velocity, self.target_radius, kf, arrays)
+
+    def restarted_info(self, info: dict[str, Any], envs: np.ndarray) -> dict[str, Any]:
+        """
+        The info of a step (``info``, the last :meth:`step`'s) after the envs ``envs`` were reset, as Gymnasium's
+        same-step autoreset gives it: their rows are their reset's (the state's keys anew, zero rewards, no events),
+        the other rows the step's. New arrays: ``info`` stays as it is (the final info).
+        """
+        rows = np.asarray(envs, dtype=np.int64)
+        out = {key: info[key].copy() for key in STATE_KEYS}
+        self._write_state_rows(rows, out)
+        names, terms = self._terms
+        terms = terms.copy()  # one array for all the terms: cleared at once
+        terms[:, rows] = 0.0
+        out.update((f"reward_{name}", value) for name, value in zip(names, terms))
+        for key, value in info.items():
+            if key not in out:
+                out[key] = value.copy()
+                out[key][rows] = 0
+        return out

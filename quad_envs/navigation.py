@@ -103,7 +103,7 @@ class NavigationTask(FleetTask):
 
     def rewards(
         self, previous_distance: np.ndarray, events: dict[str, np.ndarray]
-    ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
         """The reward terms and their sums, at once (:func:`~quad_envs.task_kernels.navigation_rewards`)."""
         terms, rewards = (
             np.empty((len(NAVIGATION_TERMS), self.n_envs, self.n_drones)),
@@ -129,7 +129,7 @@ class NavigationTask(FleetTask):
             terms,
             rewards,
         )
-        return dict(zip(NAVIGATION_TERMS, terms)), rewards
+        return NAVIGATION_TERMS, terms, rewards
 
     def observation(self, envs: np.ndarray | None = None) -> np.ndarray:
         """(E, N, 15 + 6 k): the own state and the relative positions and velocities of the k nearest drones."""

@@ -23,6 +23,26 @@ def _clip1(value):
     return value
 
 
+@nb.njit(cache=True, error_model="numpy")  # exact arithmetic: equal to the numpy expressions in the docstring
+def clipped_commands(action, motor, half_max_thrust, out):
+    """
+    The actions clipped to [-1, 1], in float64, into ``out`` (same shape): with ``motor`` the rotor thrusts of
+    those commands, ``(clip(action) + 1) * half_max_thrust``
+    (:meth:`~quad_envs.model.QuadrotorModel.rotor_thrust`), else the clipped commands themselves.
+
+    :param action: (E, K) of any float type
+    :return: the sum of the actions, finite when they all are (not conversely: an overflow)
+    """
+    total = 0.0
+    for e in range(action.shape[0]):
+        for k in range(action.shape[1]):
+            value = np.float64(action[e, k])
+            total += value
+            value = 1.0 if value > 1.0 else (-1.0 if value < -1.0 else value)
+            out[e, k] = (value + 1.0) * half_max_thrust if motor else value
+    return total
+
+
 @_jit
 def own_observation(state, targets, alive, inverse_scale, rows, out):
     """
@@ -189,22 +209,21 @@ def rotor_speed(thrust, kf):
 @nb.njit(cache=True, error_model="numpy")  # exact arithmetic: copies, a comparison and the rotor speeds
 def state_rows(rows, state, alive, distance, rotor_thrust, wind, target_radius, kf, out):
     """
-    The info's state arrays of the envs ``rows``, row k from env ``rows[k]``, in one pass into the arrays of ``out``:
-    ``alive`` (K, N), ``distance_to_target`` (K, N), ``at_target`` (K, N), ``positions`` (K, N, 3), ``rotor_rpm``
-    (K, N, 4) (:func:`rotor_speed`) and ``wind`` (K, N, 3).
+    The info's state arrays at the envs ``rows``, in one pass into the rows ``rows`` of the arrays of ``out`` (the
+    others untouched): ``alive`` (E, N), ``distance_to_target`` (E, N), ``at_target`` (E, N), ``positions``
+    (E, N, 3), ``rotor_rpm`` (E, N, 4) (:func:`rotor_speed`) and ``wind`` (E, N, 3).
     """
     out_alive, out_distance, out_at_target, out_positions, out_rpm, out_wind = out
-    for k in range(len(rows)):
-        e = rows[k]
+    for e in rows:
         for i in range(state.shape[1]):
-            out_alive[k, i] = alive[e, i]
-            out_distance[k, i] = distance[e, i]
-            out_at_target[k, i] = alive[e, i] and distance[e, i] < target_radius
+            out_alive[e, i] = alive[e, i]
+            out_distance[e, i] = distance[e, i]
+            out_at_target[e, i] = alive[e, i] and distance[e, i] < target_radius
             for a in range(3):
-                out_positions[k, i, a] = state[e, i, a]
-                out_wind[k, i, a] = wind[e, i, a]
+                out_positions[e, i, a] = state[e, i, a]
+                out_wind[e, i, a] = wind[e, i, a]
             for r in range(4):
-                out_rpm[k, i, r] = rotor_speed(rotor_thrust[e, i, r], kf)
+                out_rpm[e, i, r] = rotor_speed(rotor_thrust[e, i, r], kf)
 
 
 @nb.njit(cache=True, error_model="numpy")  # exact arithmetic: the points equal numpy's rng.uniform(low, high)

@@ -93,13 +93,7 @@ class QuadFleetVectorEnv(VectorEnv):
             task.reset(ended, [self._rngs[e] for e in ended])
             obs_after = obs.copy()
             obs_after[ended] = task.flat_observation(ended)
-            # The step's rows, but the ended envs' are their reset's: the state's keys anew (the other envs' state
-            # has not moved since the step), the events and rewards the step's, none in a new episode.
-            info = task.state_info()
-            for key, value in final_info.items():
-                if key not in info:
-                    info[key] = value.copy()
-                    info[key][ended] = 0
+            info = task.restarted_info(final_info, ended)
             info.update(final_obs=obs, _final_obs=done, final_info=final_info, _final_info=done)
             obs = obs_after
         return obs, rewards.sum(axis=1), terminated, truncated, info

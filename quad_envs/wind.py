@@ -46,6 +46,7 @@ class WindModel:
         block = {"gusts": (_BLOCK, 2), "turbulence": (_BLOCK, n_drones, 3)}.get(mode)
         self._draws = None if block is None else np.zeros((n_envs, *block))
         self._next_draw = np.full(n_envs, _BLOCK)  # index of each env's next draw in its block
+        self._spent = True  # some env's block is used up (its next draw at _BLOCK)
         self._sources: list[np.random.Generator | None] = [None] * n_envs  # the generator each block was drawn from
         self._envs = np.arange(n_envs)
 
@@ -56,7 +57,7 @@ class WindModel:
         self._gust_age[envs] = np.inf
         for e, rng in zip(envs, rngs):  # a new generator (a seeded reset) starts a new block; else the block goes on
             if rng is not self._sources[e]:
-                self._sources[e], self._next_draw[e] = rng, _BLOCK
+                self._sources[e], self._next_draw[e], self._spent = rng, _BLOCK, True
         if self.mode == "constant":
             for e, rng in zip(envs, rngs):
                 angle = rng.uniform(0.0, 2.0 * np.pi)
@@ -71,7 +72,7 @@ class WindModel:
         """
         if self._draws is None:
             return self.velocity
-        for e in np.flatnonzero(self._next_draw >= _BLOCK) if self._next_draw.max() >= _BLOCK else ():
+        for e in np.flatnonzero(self._next_draw >= _BLOCK) if self._spent else ():
             if self.mode == "gusts":  # per step: an arrival test and a direction
                 self._draws[e] = rngs[e].random((_BLOCK, 2))
             else:
@@ -79,12 +80,12 @@ class WindModel:
             self._next_draw[e] = 0
         if self.mode == "turbulence":
             decay = math.exp(-dt / self.correlation_time)
-            _turbulence_step(
-                self.velocity, self._draws, self._next_draw, decay, self._turbulence_scale * math.sqrt(1.0 - decay * decay)
-            )
+            scale = self._turbulence_scale * math.sqrt(1.0 - decay * decay)
+            self._spent = _turbulence_step(self.velocity, self._draws, self._next_draw, decay, scale, _BLOCK)
             return self.velocity
         draw = self._draws[self._envs, self._next_draw]
         self._next_draw += 1
+        self._spent = bool(self._next_draw.max() >= _BLOCK)
         if self.mode == "gusts":
             arrives = np.flatnonzero(draw[:, 0] < 0.5 * dt)
             if len(arrives):
@@ -103,12 +104,19 @@ class WindModel:
 
 
 @nb.njit(cache=True)
-def _turbulence_step(velocity, draws, next_draw, decay, scale):
-    """The turbulence's step in every env: ``velocity = decay velocity + scale draw``, each env's next draw of its block."""
+def _turbulence_step(velocity, draws, next_draw, decay, scale, block):
+    """
+    The turbulence's step in every env: ``velocity = decay velocity + scale draw``, each env's next draw of its block.
+
+    :return: whether some env has used up its block (its next draw at ``block``)
+    """
     n_envs, n_drones = velocity.shape[0], velocity.shape[1]
+    spent = False
     for e in range(n_envs):
         draw = draws[e, next_draw[e]]
         for i in range(n_drones):
             for k in range(3):
                 velocity[e, i, k] = velocity[e, i, k] * decay + draw[i, k] * scale[k]
         next_draw[e] += 1
+        spent = spent or next_draw[e] >= block
+    return spent

@@ -424,14 +424,18 @@ def test_compiled_state_rows_equal_their_numpy_reference():
     thrust[0, 0] = np.nan, -0.0, np.inf, 0.0
     rows = np.array([0, 7, 3, 29])
     out = (
-        np.empty((4, n), bool),
-        np.empty((4, n)),
-        np.empty((4, n), bool),
-        np.empty((4, n, 3)),
-        np.empty((4, n, 4)),
-        np.empty((4, n, 3)),
+        np.zeros((E, n), bool),
+        np.full((E, n), -1.0),
+        np.zeros((E, n), bool),
+        np.full((E, n, 3), -1.0),
+        np.full((E, n, 4), -1.0),
+        np.full((E, n, 3), -1.0),
     )
     state_rows(rows, state, alive, distance, thrust, wind, 0.15, model.kf, out)
+    others = np.setdiff1d(np.arange(E), rows)
+    for array in out:  # the other rows untouched
+        assert np.all(array[others] == array.dtype.type(0 if array.dtype == bool else -1))
+    out = tuple(array[rows] for array in out)
     expected = (
         alive[rows],
         distance[rows],
@@ -479,7 +483,8 @@ def test_compiled_navigation_rewards_equal_their_numpy_reference(horizon):
     np.testing.assert_array_equal(collided, (task.per_drone(pair_collided) > 0) & task.alive)
     events = dict(collided=collided, crashed=crashed, pair_distance=pair_distance, tilt=tilt)
     task.alive[1, 1] = False  # a removed drone: its terms are zero, and it counts in no pair
-    terms, rewards = task.rewards(previous, events)
+    names, block, rewards = task.rewards(previous, events)
+    terms = dict(zip(names, block))
 
     rows, cols, alive = task.pair_rows, task.pair_cols, task.alive
     gap = pair_distance
