@@ -17,6 +17,7 @@ Writes ``benchmarks/results/bench_train_<env>.json`` (or ``--output``).
 
     python benchmarks/bench_train.py [--env toy|quad|batched] [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384]
         [--n-envs 8] [--n-steps 2048] [--batch-size 64] [--n-epochs 10] [--arch 64 64] [--shared-actor] [--logging]
+        [--info-keys is_success]
 """
 
 import argparse
@@ -50,12 +51,16 @@ ALGOS = {
 LOGGED = "multi + CSV log + InfoRatesCallback"
 
 
-def make_env(name: str, n_agents: int, n_envs: int, seed: int):
-    """The toy env with ``n_agents`` agents, or the quadcopter navigation env with as many drones."""
+def make_env(name: str, n_agents: int, n_envs: int, seed: int, info_keys: list[str] | None = None):
+    """
+    The toy env with ``n_agents`` agents, or the quadcopter navigation env with as many drones (``info_keys``: the
+    batched env's per-env info keys, None for all).
+    """
     if name == "toy":
         return make_vec_env(MultiAgentGoalEnv, n_envs=n_envs, seed=seed, env_kwargs=dict(n_agents=n_agents))
     mode = "vector_entry_point" if name == "batched" else "sync"
-    return make_vec_env_from_id("quad_envs/MultiQuadNav-v0", n_envs, seed, dict(n_drones=n_agents), mode)
+    kwargs = dict(n_drones=n_agents)
+    return make_vec_env_from_id("quad_envs/MultiQuadNav-v0", n_envs, seed, kwargs, mode, info_keys=info_keys)
 
 
 def update_flops(model) -> float:
@@ -106,7 +111,7 @@ def steps_per_second(
     and the update's GFLOP/s.
     """
     settings = dict(settings)
-    env = make_env(env_name, n_agents, settings.pop("n_envs"), seed)
+    env = make_env(env_name, n_agents, settings.pop("n_envs"), seed, settings.pop("info_keys", None))
     model = algo_class("MlpPolicy", env, seed=seed, **settings, **algo_kwargs)
     callback = None
     if logging:
@@ -141,11 +146,16 @@ def main() -> None:
         "--shared-actor", action="store_true", help="MultiCriticPolicy's parameter-shared actor (drops SB3's PPO)"
     )
     parser.add_argument("--logging", action="store_true", help=f"also run {LOGGED!r}")
+    parser.add_argument(
+        "--info-keys", nargs="*", default=None, help="with --env batched: the info keys of the per-env dicts (default: all)"
+    )
     parser.add_argument("--output", type=Path, default=None)
     args = parser.parse_args()
     output = args.output or Path(__file__).parent / "results" / f"bench_train_{args.env}.json"
     configure_cpu_training()
     settings = dict(n_envs=args.n_envs, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.n_epochs)
+    if args.info_keys is not None:
+        settings["info_keys"] = args.info_keys
     policy_kwargs = {}
     if args.arch:
         policy_kwargs["net_arch"] = dict(pi=args.arch, vf=args.arch)

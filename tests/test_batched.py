@@ -6,6 +6,7 @@ import pybullet as p
 import pytest
 import torch as th
 from gymnasium.vector import AutoresetMode
+from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
 
@@ -302,6 +303,42 @@ def test_adapter_step_arrays_equal_the_per_env_infos():
     assert ended >= 8 and removed > 0
 
 
+def test_adapter_with_chosen_info_keys_gives_those_and_sb3_s_own():
+    """Per-env dicts of the chosen keys only: the same episodes, terminal observations and arrays as with all keys."""
+
+    def adapter(info_keys=None):
+        venv = make_batched(num_envs=3, n_drones=2, action_model="motor", episode_seconds=0.5)
+        return GymnasiumVecEnv(venv, info_keys=info_keys)
+
+    full, lean = adapter(), adapter(["is_success"])
+    check_vec_env(adapter(["is_success"]), steps=40)
+    for venv in (full, lean):
+        venv.seed(2)
+        venv.reset()
+    assert all(set(info) <= {"is_success"} for info in lean.reset_infos)
+    rng, ended = np.random.default_rng(0), 0
+    for _ in range(40):
+        actions = np.stack([_actions("motor", 2, rng) for _ in range(3)])
+        _, _, dones, infos = full.step(actions)
+        _, _, dones_lean, infos_lean = lean.step(actions)
+        np.testing.assert_array_equal(dones, dones_lean)
+        for key in ("reward_vector", "alive"):
+            np.testing.assert_array_equal(full.step_arrays[key], lean.step_arrays[key])
+        sb3_keys = {"is_success", "TimeLimit.truncated", "episode", "episode_vector", "terminal_observation"}
+        for info, info_lean in zip(infos, infos_lean):
+            assert set(info_lean) == set(info) & sb3_keys and len(info) > len(info_lean) + 10
+            for key in set(info_lean) - {"episode", "episode_vector", "terminal_observation"}:
+                assert info_lean[key] == info[key]
+            if "episode" in info:
+                ended += 1
+                assert info_lean["episode"]["r"] == info["episode"]["r"] and info_lean["episode"]["l"] == info["episode"]["l"]
+                np.testing.assert_array_equal(info_lean["episode_vector"]["r"], info["episode_vector"]["r"])
+                np.testing.assert_array_equal(info_lean["terminal_observation"], info["terminal_observation"])
+    assert ended >= 6
+    with pytest.raises(ValueError, match="info_keys must be None"):
+        GymnasiumVecEnv(make_batched(num_envs=2, n_drones=2), info_keys="is_success")
+
+
 class InfoCopies(VecEnvWrapper):
     """Replaces the infos by copies: the trainer must then read the per-env dicts."""
 
@@ -342,6 +379,24 @@ def test_training_on_the_step_arrays_equals_training_on_the_per_env_infos(critic
     for a, b in zip(fast.policy.parameters(), slow.policy.parameters(), strict=True):
         th.testing.assert_close(a, b, atol=0, rtol=0)
     np.testing.assert_array_equal(np.stack(fast.ep_vector_buffer), np.stack(slow.ep_vector_buffer))
+
+
+@pytest.mark.parametrize("algo", ["PPO", "multi"])
+def test_training_with_chosen_info_keys_equals_training_with_all(algo):
+    def train(info_keys):
+        venv = GymnasiumVecEnv(
+            make_batched(num_envs=4, n_drones=3, collision_mode="remove", action_model="motor", episode_seconds=1.0),
+            info_keys=info_keys,
+        )
+        settings = dict(n_steps=40, batch_size=80, n_epochs=2, seed=0)
+        model = PPO("MlpPolicy", venv, **settings) if algo == "PPO" else MultiCriticPPO("MlpPolicy", venv, **settings)
+        model.learn(320)
+        return model
+
+    full, lean = train(None), train(["is_success"])
+    for a, b in zip(full.policy.parameters(), lean.policy.parameters(), strict=True):
+        th.testing.assert_close(a, b, atol=0, rtol=0)
+    assert [info["r"] for info in full.ep_info_buffer] == [info["r"] for info in lean.ep_info_buffer]
 
 
 def test_adapter_reaches_the_envs_state_and_the_expert():
@@ -387,6 +442,10 @@ def test_make_vec_env_from_id():
         make_vec_env_from_id("quad_envs/Arm-v0", 2, vectorization_mode="vector_entry_point")
     with pytest.raises(ValueError, match="n_envs must be a positive integer, got 0"):
         make_vec_env_from_id(NAV, 0)
+    lean = make_vec_env_from_id(NAV, 2, env_kwargs=dict(n_drones=2), vectorization_mode="vector_entry_point", info_keys=[])
+    assert lean.info_keys == frozenset() and lean.reset() is not None and lean.reset_infos == [{}, {}]
+    with pytest.raises(ValueError, match="vectorization_mode='sync' .* takes none"):
+        make_vec_env_from_id(NAV, 2, info_keys=["is_success"])
 
 
 def test_compiled_start_sampler_draws_as_numpy_one_candidate_at_a_time():

@@ -313,13 +313,17 @@ def test_grid_command_refuses_counts_below_one_before_any_work(tmp_path, capsys,
 
 
 def _shipped_entry_with(tmp_path, monkeypatch, **keys):
-    """The shipped navigation entry plus ``keys``, as the config the grid and the main command read."""
+    """The shipped navigation entry plus ``keys`` (a key given None: removed), as the config the grid and the main
+    command read."""
     import yaml
 
     import sb3_multicritic.zoo
 
     entries = yaml.safe_load(sb3_multicritic.zoo.default_config("mcppo").read_text())
-    entries["quad_envs/MultiQuadNav-v0"].update(keys)
+    entry = entries["quad_envs/MultiQuadNav-v0"]
+    entry.update(keys)
+    for key in [key for key, value in keys.items() if value is None]:
+        del entry[key]
     config = tmp_path / "mcppo.yml"
     config.write_text(yaml.safe_dump(entries))
     monkeypatch.setattr(sb3_multicritic.zoo, "default_config", lambda algo: config)
@@ -384,6 +388,7 @@ def test_env_wrapper_monitor_kwargs_and_normalize_reach_the_runs_as_in_rl_zoo3(t
         normalize="dict(norm_obs=True, norm_reward=False)",  # a multi critic needs its rewards unscaled
         gamma=0.97,
         vectorization_mode="sync",
+        info_keys=None,  # the batched env's
     )
     # a joint actor: the time feature is no drone's, so the observation no longer splits into drone slots
     hyperparams = {**zoo_hyperparams("quad_envs/MultiQuadNav-v0"), **HYPERPARAMS, "callback": [], "policy_kwargs": {}}

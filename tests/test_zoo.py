@@ -122,6 +122,8 @@ def test_unknown_command():
             {"callback": "sb3_multicritic.NoSuchCallback"},
             r"callback 'sb3_multicritic.NoSuchCallback' is not an importable class path",
         ),
+        ({"info_keys": "is_success"}, r"info_keys='is_success', expected a list of info keys"),
+        ({"info_keys": ["is_success"]}, r"info_keys selects .* it needs vectorization_mode: vector_entry_point"),
     ],
 )
 def test_bad_config_files_are_refused_before_training(tmp_path, entry, match):
@@ -182,8 +184,10 @@ def test_an_entry_with_vectorization_mode_trains_on_the_batched_env(tmp_path, mo
             "0",
             *SMALL,
             "vectorization_mode:'vector_entry_point'",
+            "info_keys:['is_success']",
             "callback:None",
         ]
     )
     assert len(made) == 1 and isinstance(made[0], GymnasiumVecEnv) and made[0].num_envs == 2
+    assert made[0].info_keys == {"is_success"}
     assert len(list(tmp_path.glob("mcppo/*/*.zip"))) == 1

@@ -5,7 +5,8 @@
 # sizes with --env-kwargs n_drones:8 (and --eval-env-kwargs n_drones:8 for -optimize, which rl_zoo3 2.9
 # does not fill from the YAML's env_kwargs).
 # Status: each comment says what the entry reaches, measured. vectorization_mode: vector_entry_point (ours, read by
-# the launcher, the grid and python -m sb3_multicritic) trains on the id's batched env instead of a DummyVecEnv.
+# the launcher, the grid and python -m sb3_multicritic) trains on the id's batched env instead of a DummyVecEnv;
+# info_keys (ours) names the info keys its per-env dicts get (default all; each key costs microseconds per env).
 
 # The toy k-agent env (2 agents by default). Measured (seed 0, 50k steps, 1.5 min; 50 deterministic episodes):
 # per-agent returns -4.6 / -4.4 against -32 / -34 for random actions.
@@ -30,6 +31,7 @@ quad_envs/MultiQuadNav-v0:
   n_envs: 8
   n_timesteps: !!float 2e5
   vectorization_mode: vector_entry_point
+  info_keys: [is_success]  # the per-env info dicts: SB3 reads is_success; the trainer and the rates read the arrays
   policy: 'MlpPolicy'
   policy_kwargs: "dict(shared_actor=True, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
   env_kwargs:

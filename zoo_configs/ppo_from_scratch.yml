@@ -15,6 +15,7 @@ quad_envs/MultiQuadNav-v0:
   n_envs: 64
   n_timesteps: !!float 6e6
   vectorization_mode: vector_entry_point
+  info_keys: [is_success]  # the per-env info dicts: SB3 reads is_success; the trainer and the rates read the arrays
   policy: 'MlpPolicy'
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]))"
   env_kwargs:

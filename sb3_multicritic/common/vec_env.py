@@ -46,14 +46,24 @@ class GymnasiumVecEnv(VecEnv):
     parsing one dict per env (:class:`~sb3_multicritic.MultiCriticPPO` does, when the infos it got are
     :attr:`step_infos`, i.e. no wrapper replaced them).
 
+    Each env's dict costs a few microseconds per key (a row of every array, then its release): 256 envs of the
+    navigation env's 18 keys take longer than the batched env's step. ``info_keys`` names the keys the dicts get,
+    for a trainer that reads the arrays (:attr:`step_arrays`) and what SB3 needs (``is_success``; ``episode``,
+    ``terminal_observation`` and ``TimeLimit.truncated`` are added whatever it says).
+
     :param vector_env: the Gymnasium vector env
     :param reward_key: info key of the reward vector, whose episode return goes to ``info["episode_vector"]``
+    :param info_keys: the vector env's info keys that each env's dict gets (None: all of them)
     """
 
     #: The per-agent info keys kept as arrays (besides ``reward_key``).
     array_keys = ("alive",)
 
-    def __init__(self, vector_env: gym.vector.VectorEnv, reward_key: str = "reward_vector"):
+    def __init__(
+        self, vector_env: gym.vector.VectorEnv, reward_key: str = "reward_vector", info_keys: Sequence[str] | None = None
+    ):
+        if isinstance(info_keys, str) or not (info_keys is None or all(isinstance(key, str) for key in info_keys)):
+            raise ValueError(f"info_keys must be None (every key) or a sequence of info keys, got {info_keys!r}")
         mode = vector_env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
         if mode != AutoresetMode.SAME_STEP:
             raise ValueError(
@@ -63,6 +73,7 @@ class GymnasiumVecEnv(VecEnv):
             )
         self.vector_env = vector_env
         self.reward_key = reward_key
+        self.info_keys = None if info_keys is None else frozenset(info_keys)
         super().__init__(vector_env.num_envs, vector_env.single_observation_space, vector_env.single_action_space)
         self._actions: np.ndarray | None = None
         self._episode_returns = np.zeros(self.num_envs)
@@ -82,29 +93,35 @@ class GymnasiumVecEnv(VecEnv):
                 arrays[key] = value
         return arrays
 
-    def _split_infos(self, infos: dict[str, Any]) -> list[dict[str, Any]]:
-        """One info dict per env from the vector env's dict of arrays (Gymnasium's ``_key`` masks honoured)."""
+    def _split_infos(
+        self, infos: dict[str, Any], rows: np.ndarray | None = None, only: frozenset[str] | None = None
+    ) -> list[dict[str, Any]]:
+        """
+        One info dict per env from the vector env's dict of arrays (Gymnasium's ``_key`` masks honoured), or per env
+        of ``rows`` only, with the keys ``only`` only (None: all).
+        """
         n = self.num_envs
+        count = n if rows is None else len(rows)
         keys, columns, masked = [], [], []
         for key, value in infos.items():
-            if key.startswith("_") or key in ("final_obs", "final_info"):
+            if key.startswith("_") or key in ("final_obs", "final_info") or (only is not None and key not in only):
                 continue
             if isinstance(value, dict):
-                rows = self._split_infos(value)
+                column = self._split_infos(value, rows)
             elif isinstance(value, np.ndarray) and value.ndim > 0 and len(value) == n:
-                rows = list(value)
+                column = list(value if rows is None else value[rows])
             else:
-                rows = [value] * n
+                column = [value] * count
             mask = infos.get(f"_{key}")
             if mask is None:
                 keys.append(key)
-                columns.append(rows)
+                columns.append(column)
             else:
-                masked.append((key, rows, np.flatnonzero(mask)))
-        per_env = [dict(zip(keys, row)) for row in zip(*columns)] if keys else [{} for _ in range(n)]
-        for key, rows, where in masked:
+                masked.append((key, column, np.flatnonzero(mask if rows is None else np.asarray(mask)[rows])))
+        per_env = [dict(zip(keys, row)) for row in zip(*columns)] if keys else [{} for _ in range(count)]
+        for key, column, where in masked:
             for i in where:
-                per_env[i][key] = rows[i]
+                per_env[i][key] = column[i]
         return per_env
 
     def reset(self) -> VecEnvObs:
@@ -115,7 +132,7 @@ class GymnasiumVecEnv(VecEnv):
         )
         options = self._options[0] if self._options[0] else None
         obs, infos = self.vector_env.reset(seed=seeds, options=options)
-        self.reset_infos = self._split_infos(infos)
+        self.reset_infos = self._split_infos(infos, only=self.info_keys)
         self.reset_arrays = {key: value.copy() for key, value in self._agent_arrays(infos).items()}  # updated in place
         self.step_infos, self.step_arrays = None, {}
         self._reset_seeds()
@@ -131,14 +148,13 @@ class GymnasiumVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, terminated, truncated, infos = self.vector_env.step(self._actions)
         dones = np.logical_or(terminated, truncated)
-        per_env = self._split_infos(infos)
+        per_env = self._split_infos(infos, only=self.info_keys)
         arrays = self._agent_arrays(infos)
         if dones.any():  # the ended envs' rows are their next episode's reset; the step's are the final info
             final_info = infos.get("final_info", {})
-            final = self._split_infos(final_info)
             ended = np.flatnonzero(dones)
-            for i in ended:
-                self.reset_infos[i], per_env[i] = per_env[i], final[i]
+            for i, final in zip(ended, self._split_infos(final_info, ended, self.info_keys)):
+                self.reset_infos[i], per_env[i] = per_env[i], final
             final_arrays = self._agent_arrays(final_info)
             for key, value in list(arrays.items()):
                 reset_rows = self.reset_arrays.get(key)
@@ -150,13 +166,14 @@ class GymnasiumVecEnv(VecEnv):
                 else:
                     del arrays[key]  # no final value to give: the trainer reads the dicts
         self.step_infos, self.step_arrays = per_env, arrays
-        for i, info in enumerate(per_env):
-            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        for info, time_limit in zip(per_env, (np.asarray(truncated) & ~np.asarray(terminated)).tolist()):
+            info["TimeLimit.truncated"] = time_limit
         self._episode_returns += rewards
         self._episode_lengths += 1
-        if self.reward_key in per_env[0]:
-            vectors = np.asarray(arrays[self.reward_key], dtype=np.float64) if self.reward_key in arrays else None
-            if vectors is None:
+        if self.reward_key in arrays or self.reward_key in per_env[0]:
+            if self.reward_key in arrays:
+                vectors = np.asarray(arrays[self.reward_key], dtype=np.float64)
+            else:
                 vectors = np.array([info[self.reward_key] for info in per_env], dtype=np.float64).reshape(self.num_envs, -1)
             if self._episode_vectors is None or self._episode_vectors.shape != vectors.shape:
                 self._episode_vectors = np.zeros_like(vectors)
@@ -235,15 +252,18 @@ def make_vec_env_from_id(
     vectorization_mode: str = "sync",
     wrapper_class: Callable[[gym.Env], gym.Env] | None = None,
     monitor_kwargs: dict[str, Any] | None = None,
+    info_keys: Sequence[str] | None = None,
 ) -> VecEnv:
     """
     The training VecEnv of an env id: SB3's ``make_vec_env`` (``DummyVecEnv`` of ``Monitor``-wrapped envs, each
     then wrapped with ``wrapper_class``) with ``vectorization_mode="sync"``, or with ``"vector_entry_point"`` the
     id's batched env (``gymnasium.make_vec(env_id, n_envs, vectorization_mode="vector_entry_point", **env_kwargs)``)
-    in :class:`GymnasiumVecEnv`; env i is seeded with ``seed + i`` either way.
+    in :class:`GymnasiumVecEnv` (``info_keys``: the info keys of its per-env dicts, None for all); env i is seeded
+    with ``seed + i`` either way.
 
-    :raises ValueError: naming ``vectorization_mode`` when it is unknown or the id has no vector entry point, and
-        ``wrapper_class`` or ``monitor_kwargs`` with the batched env (it has no single envs to wrap)
+    :raises ValueError: naming ``vectorization_mode`` when it is unknown or the id has no vector entry point,
+        ``wrapper_class`` or ``monitor_kwargs`` with the batched env (it has no single envs to wrap) and
+        ``info_keys`` without it
     """
     from stable_baselines3.common.env_util import make_vec_env
 
@@ -252,6 +272,11 @@ def make_vec_env_from_id(
     if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
     if vectorization_mode == "sync":
+        if info_keys is not None:
+            raise ValueError(
+                "info_keys selects the keys of the batched env's per-env infos: vectorization_mode='sync' (DummyVecEnv, "
+                "each env's own info) takes none"
+            )
         with naming_env_kwargs(env_id, env_kwargs):
             return make_vec_env(
                 env_id,
@@ -273,7 +298,7 @@ def make_vec_env_from_id(
         )
     with naming_env_kwargs(env_id, env_kwargs):
         vector_env = gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **(env_kwargs or {}))
-    venv = GymnasiumVecEnv(vector_env)
+    venv = GymnasiumVecEnv(vector_env, info_keys=info_keys)
     venv.seed(seed)
     return venv
 

@@ -26,7 +26,7 @@ if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
 
 #: rl_zoo3 keys of an entry that are not arguments of the algorithm (the training setup's).
-SETUP_KEYS = ("n_envs", "vectorization_mode", "normalize", "callback", "env_wrapper", "monitor_kwargs")
+SETUP_KEYS = ("n_envs", "vectorization_mode", "info_keys", "normalize", "callback", "env_wrapper", "monitor_kwargs")
 #: rl_zoo3 keys that the grid and the main command do not apply (the zoo launcher does): refused, not dropped.
 LAUNCHER_ONLY_KEYS = ("frame_stack", "vec_env_wrapper", "normalize_kwargs")
 #: Keys of the entry that are neither the algorithm's nor the setup's: read elsewhere (``env_kwargs``), or set by
@@ -121,6 +121,8 @@ class TrainingSetup:
 
     n_envs: int = 4
     vectorization_mode: str = "sync"
+    #: the batched env's info keys that its per-env info dicts get, None for all
+    info_keys: list[str] | None = None
     #: VecNormalize's arguments, None for no VecNormalize
     normalize: dict[str, Any] | None = None
     #: the gym wrapper of every env (rl_zoo3's ``get_wrapper_class``), None for none
@@ -142,6 +144,7 @@ class TrainingSetup:
             self.vectorization_mode,
             wrapper_class=self.env_wrapper,
             monitor_kwargs=self.monitor_kwargs or None,
+            info_keys=self.info_keys,
         )
         return env if self.normalize is None else VecNormalize(env, **self.normalize)
 
@@ -166,6 +169,7 @@ def training_setup(hyperparams: dict[str, Any]) -> tuple[dict[str, Any], Trainin
     setup = TrainingSetup(
         n_envs=int(hyperparams.get("n_envs", 4)),
         vectorization_mode=hyperparams.get("vectorization_mode", "sync"),
+        info_keys=hyperparams.get("info_keys"),
         normalize=normalize or None,
         env_wrapper=get_wrapper_class({"env_wrapper": hyperparams.get("env_wrapper")}),
         monitor_kwargs=dict(hyperparams.get("monitor_kwargs") or {}),
@@ -192,6 +196,7 @@ ZOO_KEYS = {
     "clip_range",
     "clip_range_vf",
     "vectorization_mode",  # ours: "vector_entry_point" trains on the id's batched env (see zoo.manager)
+    "info_keys",  # ours: with the batched env, the info keys of its per-env dicts (default: all)
 }
 
 
@@ -235,10 +240,25 @@ def validate_config(path: str | Path, algo: str) -> dict[str, dict[str, Any]]:
                     f"{path}: {env_id}: {key}={value!r} has type {type(value).__name__}, expected {expected.__name__}"
                 )
         _check_callbacks(path, env_id, (entry or {}).get("callback"))
+        _check_info_keys(path, env_id, entry or {})
         for key, allowed in (("critic", CRITIC_MODES), ("ratio", RATIO_MODES)):
             if key in (entry or {}) and key in parameters and entry[key] not in allowed:
                 raise ValueError(f"{path}: {env_id}: {key}={entry[key]!r}, expected one of {allowed}")
     return entries
+
+
+def _check_info_keys(path: Path, env_id: str, entry: dict[str, Any]) -> None:
+    """``info_keys``, where given, a list of info keys of an entry on the batched env."""
+    if "info_keys" not in entry:
+        return
+    keys = entry["info_keys"]
+    if not isinstance(keys, list) or not all(isinstance(key, str) for key in keys):
+        raise ValueError(f"{path}: {env_id}: info_keys={keys!r}, expected a list of info keys (e.g. [is_success])")
+    if entry.get("vectorization_mode", "sync") != "vector_entry_point":
+        raise ValueError(
+            f"{path}: {env_id}: info_keys selects the keys of the batched env's per-env infos: it needs "
+            "vectorization_mode: vector_entry_point"
+        )
 
 
 def _check_callbacks(path: Path, env_id: str, callbacks: Any) -> None:

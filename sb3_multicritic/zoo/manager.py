@@ -1,7 +1,8 @@
-"""rl_zoo3's experiment manager with one more entry key, ``vectorization_mode``: the training env of an entry with
-``vectorization_mode: vector_entry_point`` is the id's batched env (``gymnasium.make_vec(..., "vector_entry_point")``
-in :class:`~sb3_multicritic.common.vec_env.GymnasiumVecEnv`); evaluation envs stay rl_zoo3's (the Bullet env for
-the quadcopter ids, the reference physics)."""
+"""rl_zoo3's experiment manager with two more entry keys, ``vectorization_mode`` and ``info_keys``: the training env
+of an entry with ``vectorization_mode: vector_entry_point`` is the id's batched env (``gymnasium.make_vec(...,
+"vector_entry_point")`` in :class:`~sb3_multicritic.common.vec_env.GymnasiumVecEnv`, whose per-env info dicts get
+the keys ``info_keys``, default all); evaluation envs stay rl_zoo3's (the Bullet env for the quadcopter ids, the
+reference physics)."""
 
 from typing import Any
 
@@ -12,12 +13,17 @@ from sb3_multicritic.common.vec_env import VECTORIZATION_MODES, make_vec_env_fro
 
 
 class ExperimentManager(exp_manager.ExperimentManager):
-    """:class:`rl_zoo3.exp_manager.ExperimentManager` reading ``vectorization_mode`` (default ``"sync"``)."""
+    """
+    :class:`rl_zoo3.exp_manager.ExperimentManager` reading ``vectorization_mode`` (default ``"sync"``) and
+    ``info_keys`` (default None: all).
+    """
 
     vectorization_mode = "sync"
+    info_keys = None
 
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
         self.vectorization_mode = hyperparams.pop("vectorization_mode", "sync")
+        self.info_keys = hyperparams.pop("info_keys", None)
         if self.vectorization_mode not in VECTORIZATION_MODES:
             raise ValueError(
                 f"{self.env_name.gym_id}: vectorization_mode={self.vectorization_mode!r}, "
@@ -34,7 +40,9 @@ class ExperimentManager(exp_manager.ExperimentManager):
                 f"{self.env_name.gym_id}: vectorization_mode='vector_entry_point' takes no env_wrapper or "
                 "frame_stack (they wrap single envs); use vec_env_wrapper"
             )
-        env = make_vec_env_from_id(self.env_name.gym_id, n_envs, self.seed, self.env_kwargs, self.vectorization_mode)
+        env = make_vec_env_from_id(
+            self.env_name.gym_id, n_envs, self.seed, self.env_kwargs, self.vectorization_mode, info_keys=self.info_keys
+        )
         if self.vec_env_wrapper is not None:
             env = self.vec_env_wrapper(env)
         return self._maybe_normalize(env, eval_env)
