@@ -448,6 +448,21 @@ def test_make_vec_env_from_id():
         make_vec_env_from_id(NAV, 2, info_keys=["is_success"])
 
 
+@pytest.mark.parametrize("mode", ["sync", "vector_entry_point"])
+def test_make_vec_env_from_id_imports_the_id_s_package(mode):
+    """A fresh process that never imported quad_envs: the id's namespace names the package to import."""
+    import subprocess
+    import sys
+
+    code = (
+        "from sb3_multicritic.common.vec_env import make_vec_env_from_id; "
+        f"print(type(make_vec_env_from_id('quad_envs/MultiQuadNav-v0', 1, 0, dict(n_drones=1), {mode!r})).__name__)"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.split()[-1] == ("DummyVecEnv" if mode == "sync" else "GymnasiumVecEnv")
+
+
 def test_compiled_start_sampler_draws_as_numpy_one_candidate_at_a_time():
     from quad_envs.navigation import draw_separated
 

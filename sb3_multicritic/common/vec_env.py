@@ -271,6 +271,7 @@ def make_vec_env_from_id(
         raise ValueError(f"Unknown vectorization_mode {vectorization_mode!r}: expected one of {VECTORIZATION_MODES}")
     if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
         raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
+    _register_namespace(env_id)
     if vectorization_mode == "sync":
         if info_keys is not None:
             raise ValueError(
