@@ -121,6 +121,8 @@ class FleetTask:
             ]
         )
         self.pair_rows, self.pair_cols = np.triu_indices(n, k=1)
+        self._pair_index = {pair: p for p, pair in enumerate(zip(self.pair_rows.tolist(), self.pair_cols.tolist()))}
+        self._no_contacts = np.zeros((E, len(self.pair_rows)), dtype=bool)
         # (P, N): +1 at both drones of each pair, so that (E, P) @ incidence sums a pair quantity per drone.
         self._incidence = np.zeros((len(self.pair_rows), n))
         self._incidence[np.arange(len(self.pair_rows)), self.pair_rows] = 1.0
@@ -351,17 +353,8 @@ class FleetTask:
             self.rotor_thrust = self.physics.advance_direction(self.state, self.alive, self.controller, wind, self.substeps)
         self.steps += 1
 
-        pair_distance, pair_collided, collided, crashed, tilt = self.events()
-        events = dict(collided=collided, crashed=crashed, pair_distance=pair_distance, tilt=tilt)
-        names, terms, rewards = self.rewards(previous_distance, events)
-
-        if self.collision_mode == "remove":
-            for e, i in np.argwhere(collided | crashed):
-                self.alive[e, i] = False
-                self._place(e, i, None)
-        had_event, success = np.empty(E, dtype=bool), np.empty(E, dtype=bool)
+        names, terms, rewards, pair_collided, collided, crashed, had_event, success = self._outcome(previous_distance)
         outcome = (collided, crashed, self.target_radius, had_event, success)
-        step_outcome(self.alive, self.distance, *outcome)
         if self.collision_mode == "end":
             terminated = had_event
         else:
@@ -380,6 +373,43 @@ class FleetTask:
         self._terms = names, terms
         return rewards, terminated, truncated, info
 
+    def _outcome(self, previous_distance: np.ndarray) -> tuple:
+        """
+        What follows the physics in a step: its events (:meth:`events`, ``self.distance`` updated), rewards
+        (:meth:`rewards`), with ``collision_mode="remove"`` the drones that collided or crashed taken out, and what
+        they make of each episode (:func:`~quad_envs.task_kernels.step_outcome`).
+
+        :return: the reward terms' names, the terms (T, E, N), the rewards (E, N) float32, the (E, P) pairs that
+            collided, the (E, N) drones that collided and that crashed, and per env (E,) whether a drone collided or
+            crashed and whether the episode is a success now
+        """
+        E = self.n_envs
+        pair_distance, pair_collided, collided, crashed, tilt = self.events()
+        events = dict(collided=collided, crashed=crashed, pair_distance=pair_distance, tilt=tilt)
+        names, terms, rewards = self.rewards(previous_distance, events)
+        if self.collision_mode == "remove":
+            for e, i in np.argwhere(collided | crashed):
+                self.alive[e, i] = False
+                self._place(e, i, None)
+        had_event, success = np.empty(E, dtype=bool), np.empty(E, dtype=bool)
+        step_outcome(self.alive, self.distance, collided, crashed, self.target_radius, had_event, success)
+        return names, terms, rewards, pair_collided, collided, crashed, had_event, success
+
+    def contacts(self) -> np.ndarray:
+        """(E, P) the pairs the backend has in contact (Bullet's, ``collision_model`` "bullet" or "both"), both alive
+        or not; all False with the sphere model."""
+        if self.collision_model == "sphere":
+            return self._no_contacts
+        contacts = np.zeros_like(self._no_contacts)
+        for e in range(self.n_envs):
+            for pair in self.physics.contact_pairs(e):
+                contacts[e, self._pair_index[pair]] = True
+        return contacts
+
+    def sphere_distance(self) -> float:
+        """The distance below which the sphere model has two drones collide (-inf: Bullet's contacts only)."""
+        return 2.0 * self.safety_radius if self.collision_model in ("sphere", "both") else -np.inf
+
     def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """
         The step's events (:func:`~quad_envs.task_kernels.step_events`), ``self.distance`` updated: the (E, P) pair
@@ -391,17 +421,16 @@ class FleetTask:
         pair_distance, pair_collided = np.empty((E, pairs)), np.empty((E, pairs), dtype=bool)
         collided, crashed, tilt = np.empty((E, n), dtype=bool), np.empty((E, n), dtype=bool), np.empty((E, n))
         self.distance = np.empty((E, n))  # a new array: the step's info and previous_distance keep theirs
-        spheres = 2.0 * self.safety_radius if self.collision_model in ("sphere", "both") else -np.inf
+        arena = (self.arena_half_width, self.arena_height, self.model.collision_radius + 0.02)
         step_events(
             self.state,
             self.targets,
             self.alive,
             self.pair_rows,
             self.pair_cols,
-            spheres,
-            self.arena_half_width,
-            self.arena_height,
-            self.model.collision_radius + 0.02,
+            self.sphere_distance(),
+            self.contacts(),
+            *arena,
             self.distance,
             pair_distance,
             pair_collided,
@@ -409,13 +438,6 @@ class FleetTask:
             crashed,
             tilt,
         )
-        if self.collision_model in ("bullet", "both"):
-            index = {pair: p for p, pair in enumerate(zip(self.pair_rows.tolist(), self.pair_cols.tolist()))}
-            pair_alive = self.pair_alive()
-            for e in range(E):
-                for pair in self.physics.contact_pairs(e):
-                    pair_collided[e, index[pair]] |= pair_alive[e, index[pair]]
-            collided = self.per_drone(pair_collided) > 0
         return pair_distance, pair_collided, collided, crashed, tilt
 
     def info(self, rewards, terms, collided, crashed, pair_collided) -> dict[str, Any]:

@@ -135,6 +135,7 @@ def step_events(
     pair_rows,
     pair_cols,
     collision_distance,
+    contacts,
     arena_half_width,
     arena_height,
     lowest,
@@ -146,13 +147,15 @@ def step_events(
     tilt,
 ):
     """
-    The events of a step: distances to the targets, between the drones of each pair and the sphere collisions of
-    alive pairs; crashes (on the ground, out of the arena, flipped, non-finite state) of alive drones.
+    The events of a step: distances to the targets, between the drones of each pair and the collisions of alive
+    pairs (closer than ``collision_distance``, or in contact); crashes (on the ground, out of the arena, flipped,
+    non-finite state) of alive drones.
 
+    :param contacts: (E, P) the pairs the physics has in contact (all False without contacts)
     :param lowest: the height below which a drone is on the ground, m
     :param distance: (E, N) out
     :param pair_distance: (E, P) out
-    :param pair_collided: (E, P) out: both alive and closer than ``collision_distance``
+    :param pair_collided: (E, P) out: both alive, and closer than ``collision_distance`` or in contact
     :param collided: (E, N) out: in a pair that collided
     :param crashed: (E, N) out
     :param tilt: (E, N) out: the angle between body z and world z, rad
@@ -176,7 +179,7 @@ def step_events(
             a, b = state[e, i], state[e, j]
             dx, dy, dz = a[0] - b[0], a[1] - b[1], a[2] - b[2]
             pair_distance[e, p] = math.sqrt(dx * dx + dy * dy + dz * dz)
-            pair_collided[e, p] = alive[e, i] and alive[e, j] and pair_distance[e, p] < collision_distance
+            pair_collided[e, p] = alive[e, i] and alive[e, j] and (pair_distance[e, p] < collision_distance or contacts[e, p])
             if pair_collided[e, p]:
                 collided[e, i] = collided[e, j] = True
 
