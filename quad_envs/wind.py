@@ -76,7 +76,7 @@ class WindModel:
             if self.mode == "gusts":  # per step: an arrival test and a direction
                 self._draws[e] = rngs[e].random((_BLOCK, 2))
             else:
-                self._draws[e] = rngs[e].standard_normal((_BLOCK, self.n_drones, 3))
+                rngs[e].standard_normal(out=self._draws[e])  # in place: no block to allocate and copy
             self._next_draw[e] = 0
         if self.mode == "turbulence":
             decay = math.exp(-dt / self.correlation_time)
