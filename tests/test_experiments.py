@@ -119,7 +119,8 @@ def test_a_grid_from_committed_result_files_runs_only_the_missing_cells(tmp_path
     results = run_grid(specs, committed, workers=1)
     assert [r["status"] for r in results] == ["skipped", "skipped", "done", "done"]
     assert not (committed / specs[0].name / "model.zip").exists()  # nothing of the committed runs trained again
-    report = write_report(committed, tmp_path / "report").read_text()
+    report = write_report(committed, tmp_path / "report", title="a tiny grid").read_text()
+    assert report.startswith("# Results: a tiny grid\n")
     assert "4 runs; budget per run: 512 env steps" in report and "Runs not in the tables" not in report
     for critic in ("single", "multi"):
         assert report.count(f"| quad_envs/MultiQuadNav-v0 | 2 | {critic} | 2 |") == 2  # both seeds, both tables

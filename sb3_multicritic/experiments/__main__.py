@@ -46,6 +46,7 @@ def main(argv: list[str] | None = None) -> None:
     report = commands.add_parser("report", help="tables and figures from a results folder")
     report.add_argument("--root", type=Path, required=True)
     report.add_argument("--out", type=Path, required=True)
+    report.add_argument("--title", default=None, help="what the runs are (e.g. the profile), in the report's heading")
     add_debug_flag(parser)
     args = parser.parse_args(argv)
     if args.command == "run":
@@ -61,7 +62,7 @@ def main(argv: list[str] | None = None) -> None:
     console = Console()
 
     if args.command == "report":
-        console.print(f"wrote {write_report(args.root, args.out)}")
+        console.print(f"wrote {write_report(args.root, args.out, args.title)}")
         return
     settings = dict(PROFILES[args.profile])
     overrides = [key for key in ("env_id", "n_drones", "critics", "seeds", "timesteps") if getattr(args, key) is not None]

@@ -207,11 +207,12 @@ def plateau_lines(
     return [*lines, ""]
 
 
-def write_report(root: str | Path, out: str | Path) -> Path:
+def write_report(root: str | Path, out: str | Path, title: str | None = None) -> Path:
     """
     ``report.md`` (the tables) and, per env and n, learning curves of the aggregated reward, the similarity and the
     episode length (mean and spread over seeds, one line per critic) and radar plots, under ``out``.
 
+    :param title: what the runs are (e.g. the grid's profile), in the report's heading
     :return: the path of ``report.md``
     """
     from sb3_multicritic.plots import plot_learning_curves_from_logs, plot_radar
@@ -247,7 +248,7 @@ def write_report(root: str | Path, out: str | Path) -> Path:
                 figures.append(
                     plot_radar(early, late, out / "figures" / f"{stem}_{critic}_radar.png", title=f"n = {n}, {critic}")
                 )
-    lines = ["# Results", "", *setup_lines(runs)]
+    lines = [f"# Results: {title}" if title else "# Results", "", *setup_lines(runs)]
     missing = incomplete(root)
     if missing:  # the tables cover complete runs only: say which are not
         lines += ["## Runs not in the tables", "", *(f"- `{name}`: {why}" for name, why in missing), ""]
