@@ -406,10 +406,6 @@ class FleetTask:
                 contacts[e, self._pair_index[pair]] = True
         return contacts
 
-    def sphere_distance(self) -> float:
-        """The distance below which the sphere model has two drones collide (-inf: Bullet's contacts only)."""
-        return 2.0 * self.safety_radius if self.collision_model in ("sphere", "both") else -np.inf
-
     def events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """
         The step's events (:func:`~quad_envs.task_kernels.step_events`), ``self.distance`` updated: the (E, P) pair
@@ -421,16 +417,18 @@ class FleetTask:
         pair_distance, pair_collided = np.empty((E, pairs)), np.empty((E, pairs), dtype=bool)
         collided, crashed, tilt = np.empty((E, n), dtype=bool), np.empty((E, n), dtype=bool), np.empty((E, n))
         self.distance = np.empty((E, n))  # a new array: the step's info and previous_distance keep theirs
-        arena = (self.arena_half_width, self.arena_height, self.model.collision_radius + 0.02)
+        spheres = 2.0 * self.safety_radius if self.collision_model in ("sphere", "both") else -np.inf
         step_events(
             self.state,
             self.targets,
             self.alive,
             self.pair_rows,
             self.pair_cols,
-            self.sphere_distance(),
+            spheres,
             self.contacts(),
-            *arena,
+            self.arena_half_width,
+            self.arena_height,
+            self.model.collision_radius + 0.02,
             self.distance,
             pair_distance,
             pair_collided,

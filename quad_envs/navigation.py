@@ -120,16 +120,16 @@ class NavigationTask(FleetTask):
             events["collided"],
             events["crashed"],
             events["tilt"],
-            *self.reward_settings(),
+            self.target_radius,
+            2.0 * self.safety_radius,
+            self.proximity_margin,
+            self.proximity_penalty,
+            self.proximity_horizon,
+            self.collision_penalty,
             terms,
             rewards,
         )
         return NAVIGATION_TERMS, terms, rewards
-
-    def reward_settings(self) -> tuple[float, ...]:
-        """The settings of :func:`~quad_envs.task_kernels.navigation_rewards`, in its order."""
-        proximity = (self.proximity_margin, self.proximity_penalty, self.proximity_horizon)
-        return (self.target_radius, 2.0 * self.safety_radius, *proximity, self.collision_penalty)
 
     def observation(self, envs: np.ndarray | None = None) -> np.ndarray:
         """(E, N, 15 + 6 k): the own state and the relative positions and velocities of the k nearest drones."""

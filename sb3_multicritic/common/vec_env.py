@@ -170,11 +170,11 @@ class GymnasiumVecEnv(VecEnv):
             info["TimeLimit.truncated"] = time_limit
         self._episode_returns += rewards
         self._episode_lengths += 1
-        if self.reward_key in arrays or self.reward_key in per_env[0]:
-            if self.reward_key in arrays:
-                vectors = np.asarray(arrays[self.reward_key], dtype=np.float64)
-            else:
-                vectors = np.array([info[self.reward_key] for info in per_env], dtype=np.float64).reshape(self.num_envs, -1)
+        vectors = arrays.get(self.reward_key)
+        if vectors is None and self.reward_key in per_env[0]:  # not one array (e.g. masked): the dicts'
+            vectors = np.array([info[self.reward_key] for info in per_env]).reshape(self.num_envs, -1)
+        if vectors is not None:
+            vectors = np.asarray(vectors, dtype=np.float64)
             if self._episode_vectors is None or self._episode_vectors.shape != vectors.shape:
                 self._episode_vectors = np.zeros_like(vectors)
             self._episode_vectors += vectors
