@@ -105,8 +105,10 @@ def measure(args: argparse.Namespace, critic: str) -> dict[str, float]:
     flops = update_flops(model) / n_minibatches
     minibatches = list(model.rollout_buffer.get(model.batch_size))
 
+    clip_range, use_masks = model.clip_range(model._current_progress_remaining), not model.rollout_buffer.all_alive
+
     def loss(data):
-        return model._losses(data, 0.2, None, False)[0]
+        return model._losses(data, clip_range, None, use_masks)[0]  # as train() calls it
 
     networks = minibatch_seconds(model, loss, minibatches, 3)
     compiled_loss = th.compile(loss)
