@@ -12,7 +12,8 @@
 # collision at 6M steps: seed 0 96.3% / 5%, seed 1 92.2% / 11%, seed 2 91.0% / 16% (at 5M: 88.5% / 8%, 86.8% / 12%,
 # 86.3% / 15%). The at-target bar (90%) is met on all three seeds, the collision bar (5%) on seed 0 only; 12M
 # steps do not meet it either (seeds 1 and 2: 91.7% / 6%, 88.5% / 13%), nor 256 envs x 32 steps for 12M (seeds 0
-# and 1: 89.0% / 8%, 92.2% / 9%). Every variant measured: docs/results/from_scratch_runs.json.
+# and 1: 89.0% / 8%, 92.2% / 9%), nor 10 epochs (faster at first, 10-12% at 6M). Every variant measured:
+# docs/results/from_scratch_runs.json.
 quad_envs/MultiQuadNav-v0:
   n_envs: 64
   n_timesteps: !!float 6e6
