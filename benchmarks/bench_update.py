@@ -105,10 +105,12 @@ def measure(args: argparse.Namespace, critic: str) -> dict[str, float]:
     flops = update_flops(model) / n_minibatches
     minibatches = list(model.rollout_buffer.get(model.batch_size))
 
-    clip_range, use_masks = model.clip_range(model._current_progress_remaining), not model.rollout_buffer.all_alive
+    progress, use_masks = model._current_progress_remaining, not model.rollout_buffer.all_alive
+    clip_range = model.clip_range(progress)
+    clip_range_vf = None if model.clip_range_vf is None else model.clip_range_vf(progress)
 
     def loss(data):
-        return model._losses(data, clip_range, None, use_masks)[0]  # as train() calls it
+        return model._losses(data, clip_range, clip_range_vf, use_masks)[0]  # as train() calls it
 
     networks = minibatch_seconds(model, loss, minibatches, 3)
     compiled_loss = th.compile(loss)
