@@ -11,7 +11,8 @@ from torch import nn
 
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
 from sb3_multicritic.common.distributions import AgentwiseStateDependentNoiseDistribution, log_prob_per_dim, n_action_dims
-from sb3_multicritic.common.policies import AgentwiseMLP, CriticList, EnsembleCritic, MultiCriticPolicy
+from sb3_multicritic.common.policies import AgentwiseMLP, CriticList, EnsembleCritic, MultiCriticPolicy, NeighborSetMLP
+from sb3_multicritic.common.vec_env import make_vec_env_from_id
 
 
 @pytest.mark.parametrize("net_arch", [[16, 8], [16], [], [8, 8, 8]])
@@ -221,6 +222,90 @@ def test_shared_actor_gsde_trains_saves_and_loads(tmp_path):
     th.testing.assert_close(loaded.policy.log_std, model.policy.log_std)
     obs = np.random.default_rng(0).uniform(-1, 1, (4, 8)).astype(np.float32)
     np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+@pytest.mark.parametrize("pooling", ["max", "mean", "sum"])
+def test_neighbor_set_mlp_pools_one_item_encoder_by_hand(pooling):
+    """Agent slot = own features, then items: the output is net(own, pool(encoder(item))), computed by hand."""
+    th.manual_seed(0)
+    actor = NeighborSetMLP(
+        2, 3 + 3 * 2, own_dim=3, item_dim=2, encoder_arch=[8, 5], pooling=pooling, net_arch=[7], activation_fn=nn.Tanh
+    )
+    assert actor.n_items == 3 and actor.out_dim == 7
+    inputs = th.randn(4, 2 * 9)
+    expected = []
+    for agent in range(2):
+        slot = inputs[:, 9 * agent : 9 * (agent + 1)]
+        encodings = th.stack([actor.encoder(slot[:, 3 + 2 * item : 5 + 2 * item]) for item in range(3)])
+        pooled = {"max": encodings.max(dim=0).values, "mean": encodings.mean(dim=0), "sum": encodings.sum(dim=0)}[pooling]
+        expected.append(actor.net(th.cat([slot[:, :3], pooled], dim=1)))
+    th.testing.assert_close(actor(inputs), th.cat(expected, dim=1))
+
+
+def neighbor_encoder_model(env, **encoder) -> MultiCriticPPO:
+    return MultiCriticPPO(
+        "MlpPolicy",
+        env,
+        critic="multi",
+        n_steps=32,
+        batch_size=32,
+        n_epochs=1,
+        seed=0,
+        policy_kwargs=dict(shared_actor=True, neighbor_encoder=encoder, net_arch=dict(pi=[16], vf=[8])),
+    )
+
+
+def test_neighbor_encoder_ignores_the_order_of_an_agents_neighbors():
+    """Permuting the nearest-neighbour items inside a drone's slot leaves every mean action unchanged; permuting
+    the drones' slots permutes their actions."""
+    env = make_vec_env_from_id(
+        "quad_envs/MultiQuadNav-v0",
+        2,
+        env_kwargs=dict(n_drones=3, observe_neighbors=2),
+        vectorization_mode="vector_entry_point",
+    )
+    model = neighbor_encoder_model(env, own_dim=15, item_dim=6, net_arch=[16])
+    assert isinstance(model.policy.mlp_extractor.policy_net, NeighborSetMLP)
+    obs = th.as_tensor(env.reset()).repeat(3, 1) + 0.1 * th.randn(6, 3 * 27)
+    mean = model.policy.get_distribution(obs).distribution.mean
+    slots = obs.reshape(6, 3, 27)
+    swapped = th.cat([slots[..., :15], slots[..., 21:27], slots[..., 15:21]], dim=-1).reshape(6, 81)
+    th.testing.assert_close(model.policy.get_distribution(swapped).distribution.mean, mean)
+    permutation = [1, 2, 0]
+    permuted = model.policy.get_distribution(slots[:, permutation].reshape(6, 81)).distribution.mean
+    th.testing.assert_close(permuted.reshape(6, 3, 3), mean.reshape(6, 3, 3)[:, permutation])
+    assert not th.allclose(mean.reshape(6, 3, 3)[:, 0], mean.reshape(6, 3, 3)[:, 1])
+
+
+def test_neighbor_encoder_trains_saves_and_loads(tmp_path):
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=2))
+    model = neighbor_encoder_model(env, own_dim=0, item_dim=2, pooling="mean")
+    model.learn(64)
+    model.save(tmp_path / "model.zip")
+    loaded = MultiCriticPPO.load(tmp_path / "model.zip")
+    assert loaded.policy.neighbor_encoder == dict(own_dim=0, item_dim=2, net_arch=[64], pooling="mean")
+    assert isinstance(loaded.policy.mlp_extractor.policy_net, NeighborSetMLP)
+    obs = np.random.default_rng(0).uniform(-1, 1, (4, 8)).astype(np.float32)
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+@pytest.mark.parametrize(
+    ("policy_kwargs", "message"),
+    [
+        (dict(neighbor_encoder=dict(own_dim=2, item_dim=2)), "needs shared_actor=True"),
+        (dict(shared_actor=True, neighbor_encoder=dict(own_dim=2)), r"missing keys \['item_dim'\]"),
+        (dict(shared_actor=True, neighbor_encoder=dict(own_dim=2, item_dim=2, size=3)), r"unknown keys \['size'\]"),
+        (dict(shared_actor=True, neighbor_encoder=dict(own_dim=1, item_dim=2)), "slot of 4 values does not split"),
+        (dict(shared_actor=True, neighbor_encoder=dict(own_dim=4, item_dim=2)), "slot of 4 values does not split"),
+        (dict(shared_actor=True, neighbor_encoder=dict(own_dim=2, item_dim=2, pooling="min")), "unknown pooling 'min'"),
+        (dict(shared_actor=True, neighbor_encoder=dict(own_dim=2, item_dim=2, net_arch=[])), "at least one layer"),
+    ],
+)
+def test_neighbor_encoder_refuses_bad_settings(policy_kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        MultiCriticPolicy(
+            spaces.Box(-1, 1, (8,)), spaces.Box(-1, 1, (4,)), lambda _: 3e-4, critic="multi", n_critics=2, **policy_kwargs
+        )
 
 
 @pytest.mark.parametrize(

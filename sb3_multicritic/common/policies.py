@@ -147,6 +147,65 @@ class AgentwiseMLP(nn.Module):
         return self.net(slots).flatten(start_dim=-2)
 
 
+POOLINGS = ("max", "mean", "sum")
+
+
+class NeighborSetMLP(nn.Module):
+    """
+    A shared actor whose agent slot is the agent's own features followed by ``k`` items of ``item_dim`` values
+    (its neighbours): each item goes through one encoder MLP, the encodings are pooled over the items (deep
+    sets: the output does not depend on the items' order), and ``net_arch`` runs on the own features with the
+    pooled encoding. ``(batch, n_agents * slot_dim)`` to ``(batch, n_agents * out_dim)``, weights shared by all
+    agents and items.
+
+    :param n_agents: number of slots
+    :param slot_dim: size of each agent's slot, ``own_dim + k * item_dim`` with ``k >= 1``
+    :param own_dim: size of the agent's own features at the start of its slot
+    :param item_dim: size of each item after them
+    :param encoder_arch: hidden sizes of the item encoder (at least one layer; the last is the encoding's size)
+    :param pooling: ``"max"``, ``"mean"`` or ``"sum"`` over the items
+    :param net_arch: hidden sizes after the pooling (each followed by ``activation_fn``)
+    :param activation_fn: activation between layers
+    """
+
+    def __init__(
+        self,
+        n_agents: int,
+        slot_dim: int,
+        own_dim: int,
+        item_dim: int,
+        encoder_arch: Sequence[int],
+        pooling: str,
+        net_arch: Sequence[int],
+        activation_fn: type[nn.Module],
+    ):
+        super().__init__()
+        if pooling not in POOLINGS:
+            raise ValueError(f"neighbor_encoder: unknown pooling {pooling!r}, expected one of {POOLINGS}")
+        if not encoder_arch:
+            raise ValueError("neighbor_encoder: net_arch needs at least one layer (the encoding's size)")
+        if own_dim < 0 or item_dim < 1 or slot_dim <= own_dim or (slot_dim - own_dim) % item_dim:
+            raise ValueError(
+                f"neighbor_encoder: an agent slot of {slot_dim} values does not split into own_dim={own_dim} "
+                f"values and one or more items of item_dim={item_dim}"
+            )
+        self.n_agents, self.slot_dim, self.own_dim, self.item_dim = n_agents, slot_dim, own_dim, item_dim
+        self.n_items, self.pooling = (slot_dim - own_dim) // item_dim, pooling
+        self.encoder = nn.Sequential(*create_mlp(item_dim, 0, list(encoder_arch), activation_fn))
+        self.net = nn.Sequential(*create_mlp(own_dim + encoder_arch[-1], 0, list(net_arch), activation_fn))
+        self.out_dim = net_arch[-1] if net_arch else own_dim + encoder_arch[-1]
+
+    def forward(self, inputs: th.Tensor) -> th.Tensor:
+        slots = inputs.reshape(*inputs.shape[:-1], self.n_agents, self.slot_dim)
+        own, items = slots[..., : self.own_dim], slots[..., self.own_dim :]
+        encoded = self.encoder(items.reshape(*items.shape[:-1], self.n_items, self.item_dim))
+        if self.pooling == "max":
+            pooled = encoded.amax(dim=-2)
+        else:
+            pooled = encoded.mean(dim=-2) if self.pooling == "mean" else encoded.sum(dim=-2)
+        return self.net(th.cat([own, pooled], dim=-1)).flatten(start_dim=-2)
+
+
 def _normalize_critic_net_arch(critic_net_arch: Any, n_critics: int) -> list[int] | list[list[int]]:
     """Validate ``critic_net_arch``: one list of ints for all critics, or one list per critic."""
     if critic_net_arch is None:
@@ -159,6 +218,33 @@ def _normalize_critic_net_arch(critic_net_arch: Any, n_critics: int) -> list[int
             raise ValueError(f"critic_net_arch gives {len(arch)} architectures, expected one per critic ({n_critics})")
         return [[int(size) for size in sub] for sub in arch]
     raise ValueError(f"critic_net_arch must be a list of layer sizes or a list of such lists, got {critic_net_arch!r}")
+
+
+_NEIGHBOR_ENCODER_KEYS = ("own_dim", "item_dim", "net_arch", "pooling")
+
+
+def _normalize_neighbor_encoder(neighbor_encoder: dict[str, Any] | None, shared_actor: bool) -> dict[str, Any] | None:
+    """Validate ``neighbor_encoder`` and fill in its defaults (``net_arch`` [64], ``pooling`` "max")."""
+    if neighbor_encoder is None:
+        return None
+    if not shared_actor:
+        raise ValueError("neighbor_encoder is part of the shared actor: it needs shared_actor=True")
+    if not isinstance(neighbor_encoder, dict):
+        raise ValueError(f"neighbor_encoder must be a dict with keys {_NEIGHBOR_ENCODER_KEYS}, got {neighbor_encoder!r}")
+    unknown = sorted(set(neighbor_encoder) - set(_NEIGHBOR_ENCODER_KEYS))
+    missing = [key for key in ("own_dim", "item_dim") if key not in neighbor_encoder]
+    if unknown or missing:
+        raise ValueError(
+            f"neighbor_encoder: unknown keys {unknown}, missing keys {missing}; expected {_NEIGHBOR_ENCODER_KEYS} "
+            "(own_dim and item_dim required)"
+        )
+    encoder = {"net_arch": [64], "pooling": "max", **neighbor_encoder}
+    return {
+        **encoder,
+        "own_dim": int(encoder["own_dim"]),
+        "item_dim": int(encoder["item_dim"]),
+        "net_arch": [int(size) for size in encoder["net_arch"]],
+    }
 
 
 def _check_agent_slots(observation_space: spaces.Space, action_space: spaces.Space, n_agents: int) -> None:
@@ -197,6 +283,11 @@ class MultiCriticPolicy(ActorCriticPolicy):
         ``n_critics`` equal slots, the observation as the agents' slots in order (for the quadcopter fleets:
         ``observe_neighbors`` >= 1, so that a drone's slot shows the others). The critics are unchanged. With
         ``use_sde`` the noise is an :class:`AgentwiseStateDependentNoiseDistribution`.
+    :param neighbor_encoder: with ``shared_actor``, a permutation-invariant encoder of the items (neighbours)
+        after each agent's own features (a :class:`NeighborSetMLP`): a dict with ``own_dim`` and ``item_dim``
+        (for the quadcopter fleets with ``observe_neighbors``: 15 and 6), ``net_arch`` (the item encoder's
+        hidden sizes, default ``[64]``) and ``pooling`` (``"max"``, the default, ``"mean"`` or ``"sum"``).
+        ``net_arch["pi"]`` then runs on the own features with the pooled encoding. None: the plain shared MLP.
     :param kwargs: all other arguments of :class:`stable_baselines3.common.policies.ActorCriticPolicy`
     """
 
@@ -212,6 +303,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         n_critics: int = 1,
         critic_net_arch: list[int] | list[list[int]] | None = None,
         shared_actor: bool = False,
+        neighbor_encoder: dict[str, Any] | None = None,
         **kwargs: Any,
     ):
         if critic not in CRITIC_MODES:
@@ -228,6 +320,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         self.shared_actor = bool(shared_actor)
         if self.shared_actor:
             _check_agent_slots(observation_space, action_space, self.n_critics)
+        self.neighbor_encoder = _normalize_neighbor_encoder(neighbor_encoder, self.shared_actor)
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, *args, **kwargs)
 
     @property
@@ -238,7 +331,11 @@ class MultiCriticPolicy(ActorCriticPolicy):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(
-            critic=self.critic, n_critics=self.n_critics, critic_net_arch=self.critic_net_arch, shared_actor=self.shared_actor
+            critic=self.critic,
+            n_critics=self.n_critics,
+            critic_net_arch=self.critic_net_arch,
+            shared_actor=self.shared_actor,
+            neighbor_encoder=self.neighbor_encoder,
         )
         return data
 
@@ -260,10 +357,22 @@ class MultiCriticPolicy(ActorCriticPolicy):
             device=self.device,
         )
         if self.shared_actor:
-            actor = AgentwiseMLP(self.n_critics, self.features_dim // self.n_critics, pi_arch, self.activation_fn).to(
-                self.device
-            )
-            self.mlp_extractor.policy_net = actor
+            slot_dim = self.features_dim // self.n_critics
+            if self.neighbor_encoder is None:
+                actor: nn.Module = AgentwiseMLP(self.n_critics, slot_dim, pi_arch, self.activation_fn)
+            else:
+                encoder = self.neighbor_encoder
+                actor = NeighborSetMLP(
+                    self.n_critics,
+                    slot_dim,
+                    encoder["own_dim"],
+                    encoder["item_dim"],
+                    encoder["net_arch"],
+                    encoder["pooling"],
+                    pi_arch,
+                    self.activation_fn,
+                )
+            self.mlp_extractor.policy_net = actor.to(self.device)
             self.mlp_extractor.latent_dim_pi = self.n_critics * actor.out_dim
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -341,4 +450,5 @@ __all__ = [
     "MultiCriticCnnPolicy",
     "MultiCriticMultiInputPolicy",
     "MultiCriticPolicy",
+    "NeighborSetMLP",
 ]
