@@ -95,6 +95,8 @@ class FleetTask:
         self.drag_coefficient = float(drag_coefficient)
         self.collision_mode, self.collision_model = collision_mode, collision_model
         self.safety_radius = float(safety_radius)
+        #: m between two drones' centres at which the sphere model counts a collision (a task may add a margin)
+        self.collision_distance = 2.0 * self.safety_radius
         self.arena_half_width = float(1.0 + 0.25 * np.sqrt(n) if arena_half_width is None else arena_half_width)
         self.arena_height = float(arena_height)
         self.join_steps = np.zeros(n, dtype=int) if join_steps is None else np.asarray(join_steps, dtype=int)
@@ -417,7 +419,7 @@ class FleetTask:
         pair_distance, pair_collided = np.empty((E, pairs)), np.empty((E, pairs), dtype=bool)
         collided, crashed, tilt = np.empty((E, n), dtype=bool), np.empty((E, n), dtype=bool), np.empty((E, n))
         self.distance = np.empty((E, n))  # a new array: the step's info and previous_distance keep theirs
-        spheres = 2.0 * self.safety_radius if self.collision_model in ("sphere", "both") else -np.inf
+        spheres = self.collision_distance if self.collision_model in ("sphere", "both") else -np.inf
         step_events(
             self.state,
             self.targets,

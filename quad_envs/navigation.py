@@ -58,6 +58,7 @@ class NavigationTask(FleetTask):
         collision_penalty: float = 10.0,
         observe_neighbors: int = 0,
         swap_probability: float = 0.0,
+        collision_margin: float = 0.0,
         **kwargs: Any,
     ):
         if (
@@ -71,6 +72,7 @@ class NavigationTask(FleetTask):
             ("proximity_penalty", proximity_penalty),
             ("proximity_horizon", proximity_horizon),
             ("collision_penalty", collision_penalty),
+            ("collision_margin", collision_margin),
         ):
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
@@ -86,6 +88,8 @@ class NavigationTask(FleetTask):
         self.proximity_margin, self.proximity_penalty = float(proximity_margin), float(proximity_penalty)
         self.proximity_horizon = float(proximity_horizon)
         self.collision_penalty = float(collision_penalty)
+        self.collision_margin = float(collision_margin)
+        self.collision_distance += self.collision_margin
         margin, reach = 0.3, self.arena_half_width
         #: The box starts and targets are drawn in: 0.3 m inside the arena's walls, 0.5 to 1.5 m high.
         self._start_box = (
@@ -95,7 +99,7 @@ class NavigationTask(FleetTask):
 
     def draw_starts_and_targets(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         low, high = self._start_box
-        separation = 2.0 * self.safety_radius + self.proximity_margin + 0.1
+        separation = self.collision_distance + self.proximity_margin + 0.1
         starts, targets = draw_separated(rng, self.n_drones, low, high, separation, sets=2)
         if self.swap_probability > 0 and rng.random() < self.swap_probability:
             targets = low + high - starts  # the starts mirrored through the centre of the box
@@ -121,7 +125,7 @@ class NavigationTask(FleetTask):
             events["crashed"],
             events["tilt"],
             self.target_radius,
-            2.0 * self.safety_radius,
+            self.collision_distance,
             self.proximity_margin,
             self.proximity_penalty,
             self.proximity_horizon,
@@ -152,8 +156,10 @@ class MultiQuadNavEnv(QuadFleetEnv):
     """
     ## Description
     ``n_drones`` Crazyflie-class quadrotors (PyBullet, 240 Hz physics) must each fly to their own target
-    without colliding. Starts and targets are drawn per episode, at least ``2 safety_radius + proximity_margin
-    + 0.1`` m apart (so that drones hovering at their targets are clear of each other's proximity zone). With
+    without colliding. The collision distance d is ``2 safety_radius + collision_margin`` between centres
+    (``collision_margin`` 0 by default: a margin for training only, so that the drones learn to keep clear of the
+    task's own distance). Starts and targets are drawn per episode, at least ``d + proximity_margin + 0.1`` m
+    apart (so that drones hovering at their targets are clear of each other's proximity zone). With
     probability ``swap_probability`` an episode's targets are the starts mirrored through the centre of the arena
     instead (every path passes the middle): a training distribution with more encounters.
     One joint action controls the fleet; each drone's reward is its own (the reward vector).
@@ -175,14 +181,14 @@ class MultiQuadNavEnv(QuadFleetEnv):
     Per drone (each term also in ``info["reward_<term>"]``): ``progress`` 10 x the decrease of the distance to
     its target; ``target`` +1 per step within ``target_radius`` (0.15 m); ``proximity`` -``proximity_penalty``
     x the sum over the other drones of how far each has entered the drone's proximity zone (1 at the collision
-    distance ``2 safety_radius``, 0 at ``2 safety_radius + proximity_margin``), measured at the pair's closest
+    distance d, 0 at ``d + proximity_margin``), measured at the pair's closest
     approach within the next ``proximity_horizon`` seconds if both kept their velocities (0: the current
     distance); ``collision`` -``collision_penalty``
     (10); ``crash`` -10;
     ``attitude`` -0.1 tilt^2. The scalar reward is the sum over drones; the vector is ``info["reward_vector"]``.
 
     ## Episode End
-    Terminated on a collision (sphere model: two drones closer than ``2 safety_radius``; and/or Bullet
+    Terminated on a collision (sphere model: two drones closer than d; and/or Bullet
     contacts) or a crash (ground, out of the arena, flipped, non-finite state). With
     ``collision_mode="remove"`` the drones involved are removed instead (``info["alive"]``) and the episode
     terminates when none is left. Truncated after ``episode_seconds``. ``info["is_success"]`` at the end: every
@@ -193,9 +199,9 @@ class MultiQuadNavEnv(QuadFleetEnv):
     a divisor of ``physics_hz``), ``episode_seconds`` (8), ``wind`` ("none" | "constant" | "gusts" |
     "turbulence") and ``wind_strength`` (m/s), ``drag_coefficient`` (kg/s, airspeed drag), ``collision_mode``
     ("end" | "remove"), ``collision_model`` ("sphere" | "bullet" | "both"), ``safety_radius`` (m),
-    ``swap_probability`` (0), ``proximity_margin`` (m, 0.2), ``proximity_penalty`` (1.0; 0 turns the term off)
-    and ``proximity_horizon`` (s, 0), ``collision_penalty`` (10,
-    per drone in a collision), ``observe_neighbors``
+    ``swap_probability`` (0), ``collision_margin`` (m, 0), ``proximity_margin`` (m, 0.2), ``proximity_penalty``
+    (1.0; 0 turns the term off) and ``proximity_horizon`` (s, 0), ``collision_penalty`` (10, per drone in a
+    collision), ``observe_neighbors``
     (0, any k >= 0), ``join_steps`` (per drone, the step it joins at; 0 = from the start),
     ``arena_half_width`` (m, default 1 + 0.25 sqrt(n)), ``arena_height`` (m), ``max_speed`` (m/s),
     ``render_mode``, ``render_size``.
@@ -205,9 +211,9 @@ class MultiQuadNavEnv(QuadFleetEnv):
     """
 
     task_class = NavigationTask
-    #: The arguments that shape training only (episodes that go on past a collision, more head-on encounters): an
-    #: evaluation sets them to these values, so that it measures the task itself.
-    evaluation_kwargs = dict(collision_mode="end", swap_probability=0.0)
+    #: The arguments that shape training only (episodes that go on past a collision, more head-on encounters, a
+    #: margin on the collision distance): an evaluation sets them to these values, so that it measures the task.
+    evaluation_kwargs = dict(collision_mode="end", swap_probability=0.0, collision_margin=0.0)
 
     def scripted_action(self) -> np.ndarray:
         """

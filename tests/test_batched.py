@@ -158,7 +158,7 @@ def test_agrees_with_bullet(action_model, wind):
 @pytest.mark.parametrize(
     "kwargs",
     [
-        dict(collision_mode="remove", n_drones=4, observe_neighbors=2, proximity_horizon=0.5),
+        dict(collision_mode="remove", n_drones=4, observe_neighbors=2, proximity_horizon=0.5, collision_margin=0.1),
         dict(join_steps=[0, 5, 12], n_drones=3, swap_probability=1.0),
         dict(n_drones=14, observe_neighbors=3, wind="turbulence"),
     ],

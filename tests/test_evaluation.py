@@ -113,12 +113,14 @@ def test_a_saved_env_is_evaluated_with_its_training_only_arguments_at_their_task
     import quad_envs  # noqa: F401
     from sb3_multicritic.common.evaluation import env_of
 
-    trained = dict(observe_neighbors=3, collision_mode="remove", swap_probability=0.8, proximity_penalty=2.0)
+    trained = dict(
+        observe_neighbors=3, collision_mode="remove", swap_probability=0.8, collision_margin=0.06, proximity_penalty=2.0
+    )
     config = dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=4, critic="multi", seed=0, env_kwargs=trained)
     (tmp_path / "config.json").write_text(json.dumps(config))
     env_id, kwargs = env_of(tmp_path / "model.zip", None, {})
     assert env_id == "quad_envs/MultiQuadNav-v0"
-    assert kwargs == dict(trained, n_drones=4, collision_mode="end", swap_probability=0.0)
+    assert kwargs == dict(trained, n_drones=4, collision_mode="end", swap_probability=0.0, collision_margin=0.0)
     assert env_of(tmp_path / "model.zip", None, dict(collision_mode="remove"))[1]["collision_mode"] == "remove"
     assert env_of(tmp_path / "model.zip", "sb3_multicritic/MultiAgentGoal-v0", {})[1] == {}  # another id: nothing saved
 

@@ -306,6 +306,31 @@ def test_swap_probability_mirrors_the_starts_through_the_arena_centre():
     assert 70 < mirrored < 130
 
 
+def test_collision_margin_trains_as_larger_spheres_and_is_off_in_evaluation():
+    """A margin m counts collisions, the proximity zone and the start separation from 2 safety_radius + m: the
+    episodes of safety_radius r + m / 2, with the default radius kept; a head-on pair collides sooner with it."""
+    head_on = np.array([1.0, 0, 0, -1.0, 0, 0], dtype=np.float32)
+    runs = {}
+    for name, kwargs in [("plain", {}), ("margin", dict(collision_margin=0.1)), ("larger", dict(safety_radius=0.15))]:
+        env = MultiQuadNavEnv(n_drones=2, collision_model="sphere", proximity_penalty=1.0, **kwargs)
+        env.reset(seed=3, options=dict(starts=[[-0.6, 0.0, 1.0], [0.6, 0.0, 1.0]]))
+        rewards = []
+        for step in range(60):
+            _, _, terminated, _, info = env.step(head_on)
+            rewards.append(info["reward_vector"])
+            if terminated:
+                break
+        assert terminated and info["collided"].all(), name
+        runs[name] = (env, step, np.array(rewards))
+    plain, margin, larger = runs["plain"], runs["margin"], runs["larger"]
+    assert margin[0].safety_radius == 0.1 and margin[0].task.collision_distance == pytest.approx(0.3)
+    assert margin[1] < plain[1]  # collided sooner: at 0.3 m, not 0.2
+    assert margin[1] == larger[1]
+    np.testing.assert_allclose(margin[2], larger[2], atol=1e-6)
+    for seed in range(3):
+        np.testing.assert_array_equal(margin[0].reset(seed=seed)[0], larger[0].reset(seed=seed)[0])
+
+
 def test_drawn_starts_and_targets_are_clear_of_each_others_proximity_zone():
     env = MultiQuadNavEnv(n_drones=6, proximity_margin=0.3)
     for seed in range(20):
@@ -402,6 +427,7 @@ def test_random_actions_ten_thousand_steps_at_fourteen_drones():
         (dict(collision_penalty=float("nan")), "collision_penalty must be a finite number >= 0, got nan"),
         (dict(proximity_horizon=-0.5), "proximity_horizon must be a finite number >= 0, got -0.5"),
         (dict(swap_probability=1.5), r"swap_probability must be a probability in \[0, 1\], got 1.5"),
+        (dict(collision_margin=-0.1), "collision_margin must be a finite number >= 0, got -0.1"),
         (dict(proximity_margin=0.0), "proximity_margin must be > 0 when proximity_penalty > 0"),
         (dict(observe_neighbors=-1), r"observe_neighbors must be an integer >= 0, got -1"),
         (dict(observe_neighbors=1.5), r"observe_neighbors must be an integer >= 0, got 1.5"),
