@@ -6,16 +6,22 @@ quadcopter fleets, the share of drones at their targets, of episodes with a coll
 
 The env id and arguments default to those saved in the zip's folder (a grid run or an rl_zoo3 log; ``--env-kwargs``
 override them, e.g. ``collision_mode:end``), and VecNormalize statistics saved with the zip normalize the
-observations. The loop is :func:`sb3_multicritic.common.evaluation.evaluate`.
+observations. The loop is :func:`sb3_multicritic.common.evaluation.evaluate`; with ``--batched`` it is
+:func:`~sb3_multicritic.common.evaluation.evaluate_vector` on the env's batched version (quad_envs' fleets), one
+env per episode: the same episodes as without it, to within the simulators' agreement, in a fraction of the time.
 """
 
 import argparse
 from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
 
 from sb3_multicritic.common.cli import add_debug_flag, parse_key_values, run_command
 from sb3_multicritic.common.evaluation import (
     env_of,
     evaluate,
+    evaluate_vector,
     load_model,
     require_matching_spaces,
     vec_normalize_beside,
@@ -23,6 +29,18 @@ from sb3_multicritic.common.evaluation import (
 from sb3_multicritic.common.vec_env import make_env
 
 __all__ = ["evaluate", "main"]
+
+
+def make_batched_env(env_id: str, env_kwargs: dict[str, Any], num_envs: int) -> gym.vector.VectorEnv:
+    """
+    The batched version of ``env_id`` (its ``vector_entry_point``) with ``num_envs`` envs.
+
+    :raises ValueError: when the env id has no batched version
+    """
+    spec = gym.spec(env_id)
+    if spec.vector_entry_point is None:
+        raise ValueError(f"--batched needs an env with a batched version (a vector_entry_point), {env_id} has none")
+    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **env_kwargs)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -39,18 +57,27 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--seed", type=int, default=500_000)
+    parser.add_argument(
+        "--batched",
+        action="store_true",
+        help="play the episodes at once on the env's batched version (quad_envs' fleets: the same episodes, faster)",
+    )
     add_debug_flag(parser)
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be a positive integer, got {args.episodes}")
     env_id, env_kwargs = env_of(args.model, args.env, parse_key_values(args.env_kwargs))
-    env = make_env(env_id, env_kwargs).unwrapped
+    env = make_batched_env(env_id, env_kwargs, args.episodes) if args.batched else make_env(env_id, env_kwargs).unwrapped
     model = load_model(args.model)
     require_matching_spaces(model, env, args.model, env_id, env_kwargs)
     statistics = vec_normalize_beside(args.model)
-    result = evaluate(model, env, args.episodes, seed=args.seed, vec_normalize=statistics)
+    if args.batched:
+        result = evaluate_vector(model, env, seed=args.seed, vec_normalize=statistics)
+    else:
+        result = evaluate(model, env, args.episodes, seed=args.seed, vec_normalize=statistics)
     normalized = ", observations normalized with the saved VecNormalize statistics" if statistics is not None else ""
-    table = Table(title=f"{args.model} on {env_id} {env_kwargs}, {args.episodes} episodes, deterministic{normalized}")
+    batched = " (batched)" if args.batched else ""
+    table = Table(title=f"{args.model} on {env_id}{batched} {env_kwargs}, {args.episodes} episodes, deterministic{normalized}")
     table.add_column("metric")
     table.add_column("value", justify="right")
     for key in (

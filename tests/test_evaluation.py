@@ -1,12 +1,13 @@
 """sb3_multicritic.evaluation: the metrics of a trained model, and its command."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from stable_baselines3.common.env_util import make_vec_env
 
 from quad_envs import MultiQuadNavEnv
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO, similarity
-from sb3_multicritic.common.evaluation import evaluate, saved_env
+from sb3_multicritic.common.evaluation import evaluate, evaluate_vector, saved_env
 from sb3_multicritic.evaluation import main
 
 
@@ -41,6 +42,15 @@ def test_command_on_a_fleet(tmp_path, capsys):
     )
     output = capsys.readouterr().out
     assert "at_target_rate" in output and "collision_rate" in output
+    rows = [line for line in output.splitlines() if "rate" in line or "reward" in line]
+    main(
+        [str(tmp_path / "m.zip"), "--env", "quad_envs/MultiQuadNav-v0", "--env-kwargs", "n_drones:2", "episode_seconds:1.0"]
+        + ["--episodes", "2", "--batched"]
+    )
+    batched = capsys.readouterr().out
+    assert "(batched)" in batched and [line for line in batched.splitlines() if "rate" in line or "reward" in line] == rows
+    with pytest.raises(ValueError, match="--batched needs an env with a batched version"):
+        main([str(tmp_path / "m.zip"), "--env", "sb3_multicritic/MultiAgentGoal-v0", "--batched"])
     with pytest.raises(ValueError, match=r"m.zip was trained for observations .*\(30,\).*\(42,\).*pass the env arguments"):
         main(
             [
@@ -62,6 +72,32 @@ class _Still:
 
     def predict(self, obs, deterministic=True):
         return np.zeros(self.size, dtype=np.float32), None
+
+
+class _ToTarget:
+    """A "model" that flies every drone straight at its target (from its slot's vector to the target)."""
+
+    def __init__(self, n_drones):
+        self.n_drones = n_drones
+
+    def predict(self, obs, deterministic=True):
+        slots = np.asarray(obs).reshape(*np.shape(obs)[:-1], self.n_drones, 15)
+        return np.clip(10.0 * slots[..., 12:15], -1, 1).reshape(*np.shape(obs)[:-1], -1).astype(np.float32), None
+
+
+def test_batched_evaluation_plays_the_bullet_evaluations_episodes():
+    """One env per episode on the batched env, env e seeded seed + e: the metrics of evaluate's episodes on the
+    Bullet env, with collisions, arrivals and episodes of different lengths among them."""
+    kwargs = dict(n_drones=4, episode_seconds=3.0, swap_probability=1.0)
+    on_bullet = evaluate(_ToTarget(4), MultiQuadNavEnv(**kwargs), episodes=8, seed=11)
+    batched = gym.make_vec("quad_envs/MultiQuadNav-v0", num_envs=8, vectorization_mode="vector_entry_point", **kwargs)
+    at_once = evaluate_vector(_ToTarget(4), batched, seed=11)
+    assert 0 < on_bullet["collision_rate"] < 1 and 0 < on_bullet["at_target_rate"] < 1 and 0 < on_bullet["success_rate"]
+    np.testing.assert_allclose(at_once["episode_returns"], on_bullet["episode_returns"], atol=1e-3)
+    for key in ("collision_rate", "at_target_rate", "success_rate", "mean_length"):
+        assert at_once[key] == on_bullet[key], key
+    for key in ("closest_approach", "aggregated_reward", "similarity"):
+        assert at_once[key] == pytest.approx(on_bullet[key], abs=1e-3), key
 
 
 def test_closest_approach_is_the_smallest_gap_between_two_drones():

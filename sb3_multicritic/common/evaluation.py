@@ -95,6 +95,85 @@ def evaluate(
     )
 
 
+def evaluate_vector(
+    model: Any,
+    env: gym.vector.VectorEnv,
+    seed: int = 0,
+    deterministic: bool = True,
+    reward_key: str | None = None,
+    vec_normalize: VecNormalize | None = None,
+) -> dict[str, Any]:
+    """
+    :func:`evaluate` on a Gymnasium ``VectorEnv`` with same-step autoreset, all episodes at once: the first episode
+    of every env, env e reset with seed ``seed + e`` (``env.num_envs`` episodes). quad_envs' batched envs play the
+    episodes of their Bullet env reset with the same seeds, so this is :func:`evaluate` with ``episodes =
+    num_envs`` on the Bullet env, to within the simulators' agreement, many times faster.
+
+    :return: the keys of :func:`evaluate` but ``last_info``
+    """
+    reward_key = reward_key or getattr(model, "reward_key", None) or "reward_vector"
+    n = env.num_envs
+    obs, info = env.reset(seed=seed)
+    running, collided, success = np.ones(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    totals, lengths, nearest, at_target = None, np.zeros(n, dtype=int), np.full(n, np.inf), np.full(n, np.nan)
+    while running.any():
+        seen = obs if vec_normalize is None else vec_normalize.normalize_obs(obs)
+        obs, reward, terminated, truncated, info = env.step(model.predict(seen, deterministic=deterministic)[0])
+        ended = np.asarray(terminated) | np.asarray(truncated)
+        step = _last_step_info(info, ended)  # the ended envs' rows from their final info
+        vector = step.get(reward_key, step.get(MO_GYMNASIUM_KEY, np.asarray(reward)))
+        vector = np.asarray(vector, dtype=np.float64).reshape(n, -1) * running[:, None]
+        totals = vector if totals is None else totals + vector
+        if "collided" in step:
+            collided |= running & np.asarray(step["collided"]).reshape(n, -1).any(axis=1)
+        nearest = np.where(running, np.minimum(nearest, _closest_pairs(step, n)), nearest)
+        lengths += running
+        finishing = running & ended
+        if "at_target" in step:
+            at_target[finishing] = np.asarray(step["at_target"], dtype=np.float64).reshape(n, -1)[finishing].mean(axis=1)
+        if "is_success" in step:
+            success[finishing] = np.asarray(step["is_success"], dtype=bool)[finishing]
+        running &= ~ended
+    mean_returns = totals.mean(axis=0)
+    return dict(
+        per_agent_return=mean_returns.tolist(),
+        aggregated_reward=float(mean_returns.sum()),
+        similarity=similarity(mean_returns),
+        success_rate=float(success.mean()),
+        collision_rate=float(collided.mean()),
+        at_target_rate=float(at_target.mean()),
+        closest_approach=float(np.mean(np.where(np.isfinite(nearest), nearest, np.nan))),
+        mean_length=float(lengths.mean()),
+        episode_returns=totals.tolist(),
+    )
+
+
+def _last_step_info(info: dict[str, Any], ended: np.ndarray) -> dict[str, np.ndarray]:
+    """A vector env's step info with the rows of the envs that ended taken from ``info["final_info"]``."""
+    final = info.get("final_info")
+    if final is None or not ended.any():
+        return {key: value for key, value in info.items() if not key.startswith("_") and key != "final_info"}
+    step = {}
+    for key, value in final.items():
+        if key.startswith("_") or key not in info:
+            continue
+        value, now = np.asarray(value), np.asarray(info[key])
+        step[key] = np.where(ended.reshape(-1, *[1] * (now.ndim - 1)), value, now)
+    return step
+
+
+def _closest_pairs(step: dict[str, Any], n: int) -> np.ndarray:
+    """Per env, the smallest distance between two alive drones of one step (inf without positions or pairs)."""
+    if "positions" not in step:
+        return np.full(n, np.inf)
+    positions = np.asarray(step["positions"], dtype=np.float64)
+    alive = np.broadcast_to(np.asarray(step.get("alive", True), dtype=bool), positions.shape[:2])
+    rows, cols = np.triu_indices(positions.shape[1], k=1)
+    gaps = np.linalg.norm(positions[:, rows] - positions[:, cols], axis=-1)
+    gaps[~(alive[:, rows] & alive[:, cols])] = np.inf
+    return gaps.min(axis=1, initial=np.inf)
+
+
 def _closest_pair(info: dict[str, Any]) -> float:
     """The smallest distance between two alive drones of one step (inf without positions or with one drone)."""
     if "positions" not in info:
@@ -179,15 +258,19 @@ def saved_env(model_path: str | Path) -> tuple[str, dict[str, Any]] | None:
     return None
 
 
-def require_matching_spaces(model: BaseAlgorithm, env: gym.Env, model_path: Path, env_id: str, env_kwargs: dict) -> None:
+def require_matching_spaces(
+    model: BaseAlgorithm, env: gym.Env | gym.vector.VectorEnv, model_path: Path, env_id: str, env_kwargs: dict
+) -> None:
     """
     :raises ValueError: naming both sides when the model was trained on other observation or action spaces (an env
         built with other arguments, e.g. another ``n_drones`` or ``observe_neighbors``)
     """
-    if model.observation_space != env.observation_space or model.action_space != env.action_space:
+    observation_space = getattr(env, "single_observation_space", env.observation_space)  # a VectorEnv: one env's
+    action_space = getattr(env, "single_action_space", env.action_space)
+    if model.observation_space != observation_space or model.action_space != action_space:
         raise ValueError(
             f"{model_path} was trained for observations {model.observation_space} and actions {model.action_space}, "
-            f"but {env_id} with {env_kwargs} has {env.observation_space} and {env.action_space}: "
+            f"but {env_id} with {env_kwargs} has {observation_space} and {action_space}: "
             "pass the env arguments it was trained with (--env-kwargs, e.g. n_drones:8 observe_neighbors:3)"
         )
 
