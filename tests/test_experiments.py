@@ -15,6 +15,7 @@ from sb3_multicritic.experiments import (
     summarize,
     write_report,
 )
+from sb3_multicritic.experiments.grid import _complete
 
 # A few thousand steps per run: rollouts of 2 x 64 steps.
 HYPERPARAMS = dict(n_envs=2, n_steps=64, batch_size=64, n_epochs=2)
@@ -142,6 +143,32 @@ def test_a_grid_with_a_larger_budget_goes_on_from_the_final_models_and_refuses_a
     assert [r["status"] for r in run_grid(tiny_grid(512)[:1], tmp_path, workers=1)] == ["skipped"]
     with pytest.raises(ValueError, match="trained with a budget of 512 steps, more than this grid's 256"):
         run_grid(tiny_grid(256)[:1], tmp_path, workers=1)
+
+
+@pytest.mark.parametrize(
+    ("group", "key", "value", "message"),
+    [
+        ("hyperparams", "n_epochs", 5, "trained with hyperparams n_epochs=5, this grid asks for 2"),
+        ("env_kwargs", "collision_margin", 0.06, "trained with env_kwargs collision_margin=0.06, this grid asks for None"),
+        ("hyperparams", "info_keys", ["is_success"], None),  # the info dicts: the same learning
+    ],
+)
+def test_a_grid_over_runs_of_another_recipe_stops_before_any_run(tmp_path, group, key, value, message):
+    """A changed hyperparameter file over earlier results (their config.json) is refused, naming the setting."""
+    from dataclasses import asdict
+
+    specs = tiny_grid()
+    folder = tmp_path / specs[0].name
+    folder.mkdir(parents=True)
+    config = json.loads(json.dumps(asdict(specs[0])))
+    config[group][key] = value
+    (folder / "config.json").write_text(json.dumps(config))
+    if message is None:
+        assert not _complete(folder, specs[0])
+        return
+    with pytest.raises(ValueError, match=f"{message} .*use another --root"):
+        run_grid(specs, tmp_path, workers=1)
+    assert not (tmp_path / specs[1].name).exists()
 
 
 def test_the_report_says_which_learning_curves_flattened(tmp_path):

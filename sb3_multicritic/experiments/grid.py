@@ -197,8 +197,10 @@ def _complete(folder: Path, spec: RunSpec) -> bool:
     """
     Whether the run in ``folder`` is complete at ``spec``'s budget (``metrics.json``).
 
-    :raises ValueError: when it was trained past the budget (a grid of fewer steps over its results)
+    :raises ValueError: when it was trained past the budget (a grid of fewer steps over its results), or with
+        other hyperparameters or env arguments (its ``config.json``: a changed entry over old results)
     """
+    _require_same_recipe(folder, spec)
     if not (folder / "metrics.json").exists():
         return False
     budget = json.loads((folder / "metrics.json").read_text()).get("timesteps", spec.timesteps)
@@ -208,6 +210,26 @@ def _complete(folder: Path, spec: RunSpec) -> bool:
             "budget it was run with (--timesteps) or another --root"
         )
     return budget == spec.timesteps
+
+
+#: Settings that leave the learning unchanged (the info dicts the batched env builds for SB3).
+_NOT_RECIPE = {"info_keys"}
+
+
+def _require_same_recipe(folder: Path, spec: RunSpec) -> None:
+    """:raises ValueError: naming the first setting where the run in ``folder`` (its ``config.json``) differs from ``spec``"""
+    if not (folder / "config.json").exists():
+        return
+    saved = json.loads((folder / "config.json").read_text())
+    wanted = json.loads(json.dumps(asdict(spec), default=str))
+    for group in ("hyperparams", "env_kwargs"):
+        old, new = saved.get(group, {}), wanted[group]
+        for key in sorted((set(old) | set(new)) - _NOT_RECIPE):
+            if old.get(key) != new.get(key):
+                raise ValueError(
+                    f"{folder}: trained with {group} {key}={old.get(key)!r}, this grid asks for {new.get(key)!r} "
+                    "(config.json): a changed hyperparameter file over earlier results; use another --root"
+                )
 
 
 def _exit_with(parent_pid: int, period: float = 0.2) -> None:
