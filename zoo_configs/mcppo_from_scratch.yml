@@ -5,14 +5,17 @@
 # fleet size (n_drones through --env-kwargs or the grid).
 #
 # 4-drone navigation on the batched env, evaluated on the Bullet env (python -m sb3_multicritic.evaluation MODEL --env
-# quad_envs/MultiQuadNav-v0 --env-kwargs n_drones:4 observe_neighbors:3 --episodes 100): a shared actor over the
-# drones' slots, collision_mode remove while training, the bound loss (without it 15-20% of the action means leave
-# [-1, 1] and the policy settles on straight flights), 80% of the training episodes head-on (swap_probability).
-# Measured (one core, 4,700-5,500 training steps/s as SB3's time/fps, 6M steps in 19-22 min), drones at target / episodes with a
-# collision at 6M steps: seed 0 96.3% / 5%, seed 1 92.2% / 11%, seed 2 91.0% / 16% (at 5M: 88.5% / 8%, 86.8% / 12%,
-# 86.3% / 15%). The at-target bar (90%) is met on all three seeds, the collision bar (5%) on seed 0 only; 12M
-# steps do not meet it either (seeds 1 and 2: 91.7% / 6%, 88.5% / 13%), nor 256 envs x 32 steps for 12M (seeds 0
-# and 1: 89.0% / 8%, 92.2% / 9%), nor 10 epochs (faster at first, 10-12% at 6M). Every variant measured:
+# quad_envs/MultiQuadNav-v0 --env-kwargs n_drones:4 observe_neighbors:3 --episodes 100; --batched plays the same
+# episodes at once): a shared actor over the drones' slots, collision_mode remove while training, the bound loss
+# (without it 15-20% of the action means leave [-1, 1] and the policy settles on straight flights), 80% of the
+# training episodes head-on (swap_probability), a collision margin while training (collision_margin: the drones learn
+# to pass 0.26 m apart, the task counts 0.2 m) and 10 epochs per rollout.
+# Measured (one core, about 3,800 training steps/s as SB3's time/fps with two runs side by side, 6M steps in about
+# 27 min), drones at target / episodes with a collision at 6M steps over the 100 evaluation episodes: seed 0 91.7% /
+# 5%, seed 1 93.8% / 5%, seed 2 91.2% / 8%, seed 3 94.0% / 5% (the bar, 90% / 5%, met on three seeds of four); over
+# 1,000 episodes 92.3% / 5.4%, 93.0% / 5.6%, 90.8% / 7.0%, 92.1% / 5.9%. The previous entry (5 epochs, no margin)
+# collided in 12.0% and 9.6% of 1,000 episodes (seeds 1 and 2); the margin alone gives 7.5% and 6.7%, 10 epochs
+# alone 10.0% and 9.3%, a deep-sets neighbour encoder 13.1% and 10.9%. Every variant measured:
 # docs/results/from_scratch_runs.json.
 quad_envs/MultiQuadNav-v0:
   n_envs: 64
@@ -27,11 +30,12 @@ quad_envs/MultiQuadNav-v0:
     proximity_penalty: 2.0
     collision_mode: remove
     swap_probability: 0.8
+    collision_margin: 0.06  # training only: collisions counted from 0.26 m (the task's 0.2 m in evaluation)
   n_steps: 128
   batch_size: 2048
   gamma: 0.99
   gae_lambda: 0.95
-  n_epochs: 5
+  n_epochs: 10
   learning_rate: !!float 3e-4
   bound_coef: 0.1
   critic: multi

@@ -5,7 +5,7 @@
 # networks are the mcppo entry's; PPO has no parameter-shared actor (its MlpPolicy is one joint network) and no
 # bound loss, which are MultiCriticPPO's. The fair single-critic arm of the paper's comparison is therefore the
 # mcppo entry with critic single (the grid's), which differs from its hybrid and multi arms in the critic alone.
-# Measured (seed 0, 2M steps with the zoo launcher, 11,700 training steps/s as SB3's time/fps, sharing the 2 cores;
+# Measured with the mcppo entry's previous recipe (5 epochs, no collision margin; seed 0, 2M steps with the zoo launcher, 11,700 training steps/s as SB3's time/fps, sharing the 2 cores;
 # then python -m sb3_multicritic.evaluation MODEL --episodes 100): 0.5% of drones at target, 3% of episodes with a
 # collision, aggregated reward -14, about what the grid's single-critic arm of the mcppo entry gets at 2M steps
 # (n = 4: 1%, 18). SB3 PPO with zoo_configs/ppo.yml's recipe (8 envs, 10 epochs of 512-step minibatches: 8 times the
@@ -24,9 +24,10 @@ quad_envs/MultiQuadNav-v0:
     proximity_penalty: 2.0
     collision_mode: remove
     swap_probability: 0.8
+    collision_margin: 0.06  # training only: collisions counted from 0.26 m (the task's 0.2 m in evaluation)
   n_steps: 128
   batch_size: 2048
   gamma: 0.99
   gae_lambda: 0.95
-  n_epochs: 5
+  n_epochs: 10
   learning_rate: !!float 3e-4

@@ -1,7 +1,7 @@
 """``python -m sb3_multicritic.experiments run|report``: the paper's critic-comparison grid and its report.
 
 python -m sb3_multicritic.experiments run --profile quick --root results/quick
-python -m sb3_multicritic.experiments run --profile local --root docs/results/paper/runs --workers 2
+python -m sb3_multicritic.experiments run --profile local --root results/local --workers 2
 python -m sb3_multicritic.experiments run --profile quick --root results/warm --conf-file zoo_configs/mcppo.yml
 python -m sb3_multicritic.experiments run --profile paper --root results/paper --backend ray --ray-address auto
 python -m sb3_multicritic.experiments report --root results/quick --out docs/results
