@@ -89,7 +89,8 @@ def test_the_navigation_entry_warm_start_avoids_collisions():
 
 @pytest.mark.slow
 def test_the_from_scratch_entry_learns_two_drones(tmp_path):
-    """No expert, no cloning: the from-scratch entry at 2 drones, 2M steps (about 4 minutes on one core here),
+    """No expert, no cloning: the from-scratch entry at 2 drones, 2M steps (about 4 minutes on one core here with 5
+    epochs; 11.6 minutes with the entry's 10 beside a training run and the test suite),
     evaluated deterministically on the Bullet env, gets at least 80% of its drones to their targets."""
     from sb3_multicritic.experiments.grid import PROFILES, grid, run_one
 
