@@ -13,7 +13,6 @@ env per episode: the same episodes as without it, to within the simulators' agre
 
 import argparse
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 
@@ -26,21 +25,9 @@ from sb3_multicritic.common.evaluation import (
     require_matching_spaces,
     vec_normalize_beside,
 )
-from sb3_multicritic.common.vec_env import make_env
+from sb3_multicritic.common.vec_env import make_batched_env, make_env
 
 __all__ = ["evaluate", "main"]
-
-
-def make_batched_env(env_id: str, env_kwargs: dict[str, Any], num_envs: int) -> gym.vector.VectorEnv:
-    """
-    The batched version of ``env_id`` (its ``vector_entry_point``) with ``num_envs`` envs.
-
-    :raises ValueError: when the env id has no batched version
-    """
-    spec = gym.spec(env_id)
-    if spec.vector_entry_point is None:
-        raise ValueError(f"--batched needs an env with a batched version (a vector_entry_point), {env_id} has none")
-    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **env_kwargs)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -67,7 +54,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.episodes < 1:
         parser.error(f"--episodes must be a positive integer, got {args.episodes}")
     env_id, env_kwargs = env_of(args.model, args.env, parse_key_values(args.env_kwargs))
-    env = make_batched_env(env_id, env_kwargs, args.episodes) if args.batched else make_env(env_id, env_kwargs).unwrapped
+    if args.batched and gym.spec(env_id).vector_entry_point is None:
+        raise ValueError(f"--batched needs an env with a batched version (a vector_entry_point), {env_id} has none")
+    env = make_batched_env(env_id, args.episodes, env_kwargs) if args.batched else make_env(env_id, env_kwargs).unwrapped
     model = load_model(args.model)
     require_matching_spaces(model, env, args.model, env_id, env_kwargs)
     statistics = vec_normalize_beside(args.model)

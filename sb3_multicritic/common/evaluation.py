@@ -79,8 +79,14 @@ def evaluate(
         collisions.append(collided)
         at_target.append(float(np.mean(info["at_target"])) if "at_target" in info else float("nan"))
         lengths.append(length)
-        closest.append(nearest if np.isfinite(nearest) else np.nan)
-    mean_returns = np.mean(returns, axis=0)
+        closest.append(nearest)
+    return dict(_summary(returns, successes, collisions, at_target, lengths, closest), last_info=info)
+
+
+def _summary(returns: Any, successes: Any, collisions: Any, at_target: Any, lengths: Any, closest: Any) -> dict[str, Any]:
+    """The metrics of :func:`evaluate` from one value (one vector for ``returns``) per episode."""
+    returns, closest = np.asarray(returns, dtype=np.float64), np.asarray(closest, dtype=np.float64)
+    mean_returns = returns.mean(axis=0)
     return dict(
         per_agent_return=mean_returns.tolist(),
         aggregated_reward=float(mean_returns.sum()),
@@ -88,10 +94,9 @@ def evaluate(
         success_rate=float(np.mean(successes)),
         collision_rate=float(np.mean(collisions)),
         at_target_rate=float(np.mean(at_target)),
-        closest_approach=float(np.mean(closest)),
+        closest_approach=float(np.mean(np.where(np.isfinite(closest), closest, np.nan))),
         mean_length=float(np.mean(lengths)),
-        episode_returns=[r.tolist() for r in returns],
-        last_info=info,
+        episode_returns=returns.tolist(),
     )
 
 
@@ -134,18 +139,7 @@ def evaluate_vector(
         if "is_success" in step:
             success[finishing] = np.asarray(step["is_success"], dtype=bool)[finishing]
         running &= ~ended
-    mean_returns = totals.mean(axis=0)
-    return dict(
-        per_agent_return=mean_returns.tolist(),
-        aggregated_reward=float(mean_returns.sum()),
-        similarity=similarity(mean_returns),
-        success_rate=float(success.mean()),
-        collision_rate=float(collided.mean()),
-        at_target_rate=float(at_target.mean()),
-        closest_approach=float(np.mean(np.where(np.isfinite(nearest), nearest, np.nan))),
-        mean_length=float(lengths.mean()),
-        episode_returns=totals.tolist(),
-    )
+    return _summary(totals, success, collided, at_target, lengths, nearest)
 
 
 def _last_step_info(info: dict[str, Any], ended: np.ndarray) -> dict[str, np.ndarray]:
@@ -167,7 +161,8 @@ def _closest_pairs(step: dict[str, Any], n: int) -> np.ndarray:
     if "positions" not in step:
         return np.full(n, np.inf)
     positions = np.asarray(step["positions"], dtype=np.float64)
-    alive = np.broadcast_to(np.asarray(step.get("alive", True), dtype=bool), positions.shape[:2])
+    alive = np.asarray(step.get("alive", True), dtype=bool)
+    alive = np.broadcast_to(alive.reshape(*alive.shape, *[1] * (2 - alive.ndim)), positions.shape[:2])
     rows, cols = np.triu_indices(positions.shape[1], k=1)
     gaps = np.linalg.norm(positions[:, rows] - positions[:, cols], axis=-1)
     gaps[~(alive[:, rows] & alive[:, cols])] = np.inf
@@ -178,12 +173,7 @@ def _closest_pair(info: dict[str, Any]) -> float:
     """The smallest distance between two alive drones of one step (inf without positions or with one drone)."""
     if "positions" not in info:
         return np.inf
-    positions = np.asarray(info["positions"], dtype=np.float64)
-    positions = positions[np.broadcast_to(np.asarray(info.get("alive", True), dtype=bool), (len(positions),))]
-    if len(positions) < 2:
-        return np.inf
-    rows, cols = np.triu_indices(len(positions), k=1)
-    return float(np.linalg.norm(positions[rows] - positions[cols], axis=1).min())
+    return float(_closest_pairs(dict(positions=[info["positions"]], alive=[info.get("alive", True)]), 1)[0])
 
 
 def load_model(path: str | Path) -> BaseAlgorithm:

@@ -297,9 +297,7 @@ def make_vec_env_from_id(
             f"vectorization_mode='vector_entry_point': {env_id} has no vector entry point (no batched env); "
             "use vectorization_mode='sync'"
         )
-    with naming_env_kwargs(env_id, env_kwargs):
-        vector_env = gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **(env_kwargs or {}))
-    venv = GymnasiumVecEnv(vector_env, info_keys=info_keys)
+    venv = GymnasiumVecEnv(make_batched_env(env_id, n_envs, env_kwargs), info_keys=info_keys)
     venv.seed(seed)
     return venv
 
@@ -312,6 +310,16 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, **make_kwarg
     _register_namespace(env_id)
     with naming_env_kwargs(env_id, env_kwargs):
         return gym.make(env_id, **make_kwargs, **(env_kwargs or {}))
+
+
+def make_batched_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any] | None = None) -> gym.vector.VectorEnv:
+    """
+    ``gymnasium.make_vec(env_id, n_envs, vectorization_mode="vector_entry_point", **env_kwargs)``, the id's batched
+    env (callers check that it has one); arguments it does not take are named as in :func:`make_env`.
+    """
+    _register_namespace(env_id)
+    with naming_env_kwargs(env_id, env_kwargs):
+        return gym.make_vec(env_id, num_envs=int(n_envs), vectorization_mode="vector_entry_point", **(env_kwargs or {}))
 
 
 def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any] | None = None) -> None:
