@@ -13,10 +13,13 @@ update's GFLOP/s are its matrix products (torch's ``FlopCounterMode`` on one min
 core's sgemm rate measured in the same run.
 ``--arch`` sets ``net_arch`` (pi and vf) and ``--shared-actor`` the parameter-shared actor of
 :class:`~sb3_multicritic.common.policies.MultiCriticPolicy` (SB3's PPO has neither, so it is left out then).
+``--mixed-precision`` adds each critic mode again with the policy's ``mixed_precision`` (hidden layers in
+bfloat16), side by side with its float32 run, and their ratio.
 Writes ``benchmarks/results/bench_train_<env>.json`` (or ``--output``).
 
     python benchmarks/bench_train.py [--env toy|quad|batched] [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384]
         [--n-envs 8] [--n-steps 2048] [--batch-size 64] [--n-epochs 10] [--arch 64 64] [--shared-actor] [--logging]
+        [--mixed-precision]
         [--info-keys is_success]
 """
 
@@ -47,6 +50,8 @@ ALGOS = {
     "hybrid": (MultiCriticPPO, dict(critic="hybrid")),
     "multi": (MultiCriticPPO, dict(critic="multi")),
 }
+#: With --mixed-precision: each critic mode again with the bfloat16 hidden layers, as "<critic> bf16".
+MIXED = " bf16"
 #: With --logging: "multi" again with a CSV logger and InfoRatesCallback, to measure what logging costs.
 LOGGED = "multi + CSV log + InfoRatesCallback"
 
@@ -146,6 +151,7 @@ def main() -> None:
         "--shared-actor", action="store_true", help="MultiCriticPolicy's parameter-shared actor (drops SB3's PPO)"
     )
     parser.add_argument("--logging", action="store_true", help=f"also run {LOGGED!r}")
+    parser.add_argument("--mixed-precision", action="store_true", help="also run each critic mode with mixed_precision=True")
     parser.add_argument(
         "--info-keys", nargs="*", default=None, help="with --env batched: the info keys of the per-env dicts (default: all)"
     )
@@ -167,8 +173,14 @@ def main() -> None:
         if policy_kwargs:
             kwargs["policy_kwargs"] = policy_kwargs
     configs = {name: (algo_class, algo_kwargs, False) for name, (algo_class, algo_kwargs) in algos.items()}
+    if args.mixed_precision:
+        for critic in ("single", "hybrid", "multi"):
+            kwargs = dict(configs[critic][1])
+            kwargs["policy_kwargs"] = dict(kwargs.get("policy_kwargs", {}), mixed_precision=True)
+            configs[critic + MIXED] = (MultiCriticPPO, kwargs, False)
     if args.logging:
         configs[LOGGED] = (MultiCriticPPO, dict(configs["multi"][1]), True)
+    mixed = [name for name in configs if name.endswith(MIXED)]
     reference = next(iter(configs))
     samples: dict[tuple[int, str], list[tuple[float, float, float]]] = {(k, name): [] for k in args.agents for name in configs}
     sgemm = []
@@ -195,6 +207,8 @@ def main() -> None:
         table.add_column(f"{name} ceiling (of it)", justify="right")
     for name in configs:
         table.add_column(f"{name} update GFLOP/s (of sgemm)", justify="right")
+    for name in mixed:
+        table.add_column(f"{name} / {name.removesuffix(MIXED)}", justify="right")
     if args.logging:
         table.add_column("logged / multi", justify="right")
     rows = []
@@ -219,6 +233,8 @@ def main() -> None:
             *(f"{ceilings[name]:,.0f} ({medians[name] / ceilings[name]:.0%})" for name in configs),
             *(f"{gflops[name]:.1f} ({gflops[name] / np.median(sgemm):.0%})" for name in configs),
         ]
+        row["mixed_precision_ratios"] = {name: medians[name] / medians[name.removesuffix(MIXED)] for name in mixed}
+        cells.extend(f"{ratio:.2f}x" for ratio in row["mixed_precision_ratios"].values())
         if args.logging:
             row["logging_ratio"] = medians[LOGGED] / medians["multi"]
             cells.append(f"{row['logging_ratio']:.2f}x")

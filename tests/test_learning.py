@@ -94,7 +94,8 @@ def test_the_from_scratch_entry_learns_two_drones(tmp_path):
     evaluated deterministically on the Bullet env, gets at least 80% of its drones to their targets."""
     from sb3_multicritic.experiments.grid import PROFILES, grid, run_one
 
-    (spec,) = grid(**{**PROFILES["local"], "n_drones": [2], "critics": ["multi"], "seeds": 1, "eval_episodes": 50})
+    profile = {**PROFILES["local"], "n_drones": [2], "critics": ["multi"], "seeds": 1, "timesteps": 2_000_000}
+    (spec,) = grid(**{**profile, "eval_episodes": 50})
     assert "callback" not in spec.hyperparams and spec.timesteps == 2_000_000
     assert run_one(spec, tmp_path)["status"] == "done"
     metrics = json.loads((tmp_path / spec.name / "metrics.json").read_text())

@@ -11,7 +11,13 @@ from torch import nn
 
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
 from sb3_multicritic.common.distributions import AgentwiseStateDependentNoiseDistribution, log_prob_per_dim, n_action_dims
-from sb3_multicritic.common.policies import AgentwiseMLP, CriticList, EnsembleCritic, MultiCriticPolicy, NeighborSetMLP
+from sb3_multicritic.common.policies import (
+    AgentwiseMLP,
+    CriticList,
+    EnsembleCritic,
+    MultiCriticPolicy,
+    NeighborSetMLP,
+)
 from sb3_multicritic.common.vec_env import make_vec_env_from_id
 
 
@@ -425,3 +431,56 @@ def test_cnn_policy():
     model = MultiCriticPPO("CnnPolicy", env, critic="multi", n_steps=16, batch_size=16, n_epochs=1)
     model.learn(16)
     assert model.policy.predict_values(model.policy.obs_to_tensor(env.reset())[0]).shape == (1, 2)
+
+
+@pytest.mark.parametrize(
+    ("critic", "policy_kwargs"),
+    [
+        ("single", dict()),
+        ("hybrid", dict(shared_actor=True)),
+        ("multi", dict(shared_actor=True)),
+        ("multi", dict(critic_net_arch=[[16], [8, 8]])),
+    ],
+)
+def test_mixed_precision_runs_the_hidden_layers_in_bfloat16_and_the_heads_in_float32(critic, policy_kwargs):
+    """Every hidden layer's product (the input of each activation) is bfloat16, the action mean and the values
+    are float32 and within bfloat16's rounding of the float32 policy with the same weights; parameters and
+    gradients stay float32."""
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=2))
+    kwargs = dict(policy_kwargs, net_arch=dict(pi=[32, 32], vf=[32, 32]))
+    exact = MultiCriticPPO("MlpPolicy", env, critic=critic, seed=0, policy_kwargs=kwargs)
+    mixed = MultiCriticPPO("MlpPolicy", env, critic=critic, seed=0, policy_kwargs=dict(kwargs, mixed_precision=True))
+    mixed.policy.load_state_dict(exact.policy.state_dict())
+    activation_inputs = []
+    for module in mixed.policy.modules():
+        if isinstance(module, nn.Tanh):
+            module.register_forward_hook(lambda module, inputs, output: activation_inputs.append(inputs[0].dtype))
+    obs = th.randn(64, 8)
+    distribution, values = mixed.policy.evaluate_distribution(obs)
+    expected_distribution, expected_values = exact.policy.evaluate_distribution(obs)
+    assert len(activation_inputs) >= 4 and set(activation_inputs) == {th.bfloat16}, activation_inputs
+    mean = distribution.distribution.mean
+    assert mean.dtype == th.float32 and values.dtype == th.float32
+    th.testing.assert_close(mean, expected_distribution.distribution.mean, atol=2e-2, rtol=2e-2)
+    th.testing.assert_close(values, expected_values, atol=2e-2, rtol=2e-2)
+    assert not th.equal(values, expected_values)  # bfloat16 did round
+    values.sum().backward()
+    assert all(p.dtype == th.float32 and (p.grad is None or p.grad.dtype == th.float32) for p in mixed.policy.parameters())
+
+
+def test_mixed_precision_trains_saves_and_loads(tmp_path):
+    """learn() with the bfloat16 hidden layers: the first epoch's ratio is 1 (the rollout and the update compute
+    the same log-probabilities), and the setting survives save/load."""
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=2))
+    model = MultiCriticPPO(
+        "MlpPolicy", env, n_steps=64, batch_size=128, n_epochs=1, learning_rate=0.0, seed=0,
+        policy_kwargs=dict(shared_actor=True, mixed_precision=True),
+    )  # fmt: skip
+    model.learn(128)
+    assert model.logger.name_to_value["train/clip_fraction"] == 0.0
+    assert model.logger.name_to_value["train/approx_kl"] == pytest.approx(0.0, abs=1e-6)
+    model.save(tmp_path / "model.zip")
+    loaded = MultiCriticPPO.load(tmp_path / "model.zip")
+    assert loaded.policy.mixed_precision
+    obs = np.random.default_rng(0).uniform(-1, 1, (4, 8)).astype(np.float32)
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])

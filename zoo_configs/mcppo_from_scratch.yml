@@ -9,13 +9,16 @@
 # episodes at once): a shared actor over the drones' slots, collision_mode remove while training, the bound loss
 # (without it 15-20% of the action means leave [-1, 1] and the policy settles on straight flights), 80% of the
 # training episodes head-on (swap_probability), a collision margin while training (collision_margin: the drones learn
-# to pass 0.26 m apart, the task counts 0.2 m) and 10 epochs per rollout.
-# Measured (one core, about 3,800 training steps/s as SB3's time/fps with two runs side by side, 6M steps in about
-# 27 min), drones at target / episodes with a collision at 6M steps over the 100 evaluation episodes: seed 0 91.7% /
-# 5%, seed 1 93.8% / 5%, seed 2 91.2% / 8%, seed 3 94.0% / 5% (the bar, 90% / 5%, met on three seeds of four); over
-# 1,000 episodes 92.3% / 5.4%, 93.0% / 5.6%, 90.8% / 7.0%, 92.1% / 5.9%. The previous entry (5 epochs, no margin)
-# collided in 12.0% and 9.6% of 1,000 episodes (seeds 1 and 2); the margin alone gives 7.5% and 6.7%, 10 epochs
-# alone 10.0% and 9.3%, a deep-sets neighbour encoder 13.1% and 10.9%. Every variant measured:
+# to pass 0.26 m apart, the task counts 0.2 m) and 10 epochs per rollout; the networks' hidden layers in bfloat16
+# (mixed_precision: 1.3x the training steps/s here, on a CPU with AMX).
+# Measured in float32 (one core, about 3,800 training steps/s as SB3's time/fps with two runs side by side, 6M steps
+# in about 27 min), drones at target / episodes with a collision at 6M steps over the 100 evaluation episodes: seed 0
+# 91.7% / 5%, seed 1 93.8% / 5%, seed 2 91.2% / 8%, seed 3 94.0% / 5% (the bar, 90% / 5%, met on three seeds of
+# four); over 1,000 episodes 92.3% / 5.4%, 93.0% / 5.6%, 90.8% / 7.0%, 92.1% / 5.9%. With mixed_precision (about
+# 4,900 steps/s side by side, 6M in 20 min): seeds 1 and 2 90.2% / 6% and 95.8% / 5%, over 1,000 episodes 91.0% /
+# 6.5% and 92.6% / 7.0%; the local grid's n = 4 multi cells are this entry on seeds 0-4. The previous entry (5
+# epochs, no margin) collided in 12.0% and 9.6% of 1,000 episodes (seeds 1 and 2); the margin alone gives 7.5% and
+# 6.7%, 10 epochs alone 10.0% and 9.3%, a deep-sets neighbour encoder 13.1% and 10.9%. Every variant measured:
 # docs/results/from_scratch_runs.json.
 quad_envs/MultiQuadNav-v0:
   n_envs: 64
@@ -23,7 +26,7 @@ quad_envs/MultiQuadNav-v0:
   vectorization_mode: vector_entry_point
   info_keys: [is_success]  # the per-env info dicts: SB3 reads is_success; the trainer and the rates read the arrays
   policy: 'MlpPolicy'
-  policy_kwargs: "dict(shared_actor=True, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+  policy_kwargs: "dict(shared_actor=True, mixed_precision=True, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
   env_kwargs:
     observe_neighbors: 3
     proximity_horizon: 0.6

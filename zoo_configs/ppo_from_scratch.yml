@@ -2,8 +2,8 @@
 # its settings (no expert, no cloning, no scripted action anywhere).
 # Train:    python -m sb3_multicritic.zoo train --algo ppo --env quad_envs/MultiQuadNav-v0 --conf-file zoo_configs/ppo_from_scratch.yml
 # The batched env, its arguments, the rollout, the minibatches, the epochs, the learning rate and the [128, 128]
-# networks are the mcppo entry's; PPO has no parameter-shared actor (its MlpPolicy is one joint network) and no
-# bound loss, which are MultiCriticPPO's. The fair single-critic arm of the paper's comparison is therefore the
+# networks are the mcppo entry's; PPO has no parameter-shared actor (its MlpPolicy is one joint network), no bfloat16
+# hidden layers (mixed_precision) and no bound loss, which are MultiCriticPPO's. The fair single-critic arm of the paper's comparison is therefore the
 # mcppo entry with critic single (the grid's), which differs from its hybrid and multi arms in the critic alone.
 # Measured with the mcppo entry's previous recipe (5 epochs, no collision margin; seed 0, 2M steps with the zoo launcher, 11,700 training steps/s as SB3's time/fps, sharing the 2 cores;
 # then python -m sb3_multicritic.evaluation MODEL --episodes 100): 0.5% of drones at target, 3% of episodes with a

@@ -26,6 +26,30 @@ from sb3_multicritic.common.distributions import (
 from sb3_multicritic.common.type_aliases import CRITIC_MODES, CriticMode, n_value_outputs
 
 
+def hidden_autocast(device: th.device, enabled: bool) -> th.autocast:
+    """
+    The region of the hidden layers of a ``mixed_precision`` policy: ``torch.autocast`` to bfloat16 (matrix
+    products in bfloat16 with float32 accumulation; parameters, gradients and optimizer state stay float32).
+
+    :param device: the device of the inputs
+    :param enabled: False: a no-op (float32 throughout)
+    """
+    return th.autocast(device_type=device.type, dtype=th.bfloat16, enabled=enabled)
+
+
+class MixedPrecisionMlpExtractor(MlpExtractor):
+    """SB3's ``MlpExtractor`` whose policy and value networks run under :func:`hidden_autocast`, their latent
+    codes returned in float32 (so that the heads after them compute in float32)."""
+
+    def forward_actor(self, features: th.Tensor) -> th.Tensor:
+        with hidden_autocast(features.device, True):
+            return self.policy_net(features).float()
+
+    def forward_critic(self, features: th.Tensor) -> th.Tensor:
+        with hidden_autocast(features.device, True):
+            return self.value_net(features).float()
+
+
 class EnsembleCritic(nn.Module):
     """
     ``n_critics`` MLP value networks with the same architecture, evaluated as one batched ensemble.
@@ -38,11 +62,20 @@ class EnsembleCritic(nn.Module):
     :param input_dim: size of the (shared) input features
     :param net_arch: hidden layer sizes of every member
     :param activation_fn: activation between layers
+    :param mixed_precision: the hidden layers under :func:`hidden_autocast` (the output layer in float32)
     """
 
-    def __init__(self, n_critics: int, input_dim: int, net_arch: Sequence[int], activation_fn: type[nn.Module]):
+    def __init__(
+        self,
+        n_critics: int,
+        input_dim: int,
+        net_arch: Sequence[int],
+        activation_fn: type[nn.Module],
+        mixed_precision: bool = False,
+    ):
         super().__init__()
         self.n_critics = n_critics
+        self.mixed_precision = mixed_precision
         self.net_arch = list(net_arch)
         self.activation = activation_fn()
         dims = [input_dim, *self.net_arch]
@@ -92,8 +125,10 @@ class EnsembleCritic(nn.Module):
         :return: values of shape (batch, n_critics)
         """
         hidden = features.expand(self.n_critics, *features.shape)  # (k, batch, input_dim), a view
-        for weight, bias in zip(self.weights, self.biases):
-            hidden = self.activation(th.baddbmm(bias, hidden, weight))
+        with hidden_autocast(features.device, self.mixed_precision):
+            for weight, bias in zip(self.weights, self.biases):
+                hidden = self.activation(th.baddbmm(bias, hidden, weight))
+        hidden = hidden.float()
         # The output layer as one more batched product: (k, batch, h) @ (k, h, 1); a broadcast multiply and sum
         # costs more, forward and backward.
         values = th.baddbmm(self.output_bias.view(-1, 1, 1), hidden, self.output_weight.unsqueeze(2))  # (k, batch, 1)
@@ -107,18 +142,31 @@ class CriticList(nn.Module):
     :param input_dim: size of the (shared) input features
     :param net_archs: hidden layer sizes of each critic
     :param activation_fn: activation between layers
+    :param mixed_precision: the hidden layers under :func:`hidden_autocast` (each output layer in float32)
     """
 
-    def __init__(self, input_dim: int, net_archs: Sequence[Sequence[int]], activation_fn: type[nn.Module]):
+    def __init__(
+        self,
+        input_dim: int,
+        net_archs: Sequence[Sequence[int]],
+        activation_fn: type[nn.Module],
+        mixed_precision: bool = False,
+    ):
         super().__init__()
         self.critics = nn.ModuleList(nn.Sequential(*create_mlp(input_dim, 1, list(arch), activation_fn)) for arch in net_archs)
+        self.mixed_precision = mixed_precision
+
+    def _value(self, critic: nn.Sequential, features: th.Tensor) -> th.Tensor:
+        with hidden_autocast(features.device, self.mixed_precision):
+            hidden = critic[:-1](features)
+        return critic[-1](hidden.float())
 
     def forward(self, features: th.Tensor) -> th.Tensor:
         """
         :param features: (batch, input_dim)
         :return: values of shape (batch, n_critics)
         """
-        return th.cat([critic(features) for critic in self.critics], dim=1)
+        return th.cat([self._value(critic, features) for critic in self.critics], dim=1)
 
 
 class AgentwiseMLP(nn.Module):
@@ -288,6 +336,11 @@ class MultiCriticPolicy(ActorCriticPolicy):
         (for the quadcopter fleets with ``observe_neighbors``: 15 and 6), ``net_arch`` (the item encoder's
         hidden sizes, default ``[64]``) and ``pooling`` (``"max"``, the default, ``"mean"`` or ``"sum"``).
         ``net_arch["pi"]`` then runs on the own features with the pooled encoding. None: the plain shared MLP.
+    :param mixed_precision: the hidden layers of actor and critics under ``torch.autocast`` to bfloat16 (see
+        :func:`hidden_autocast`); the heads (action mean, values), the distribution and the losses stay float32.
+        On a CPU with AMX or AVX512-BF16 the update runs up to 1.4x faster (the most for many critics on a wide
+        joint observation: ``benchmarks/bench_train.py --mixed-precision``); elsewhere it may be slower. False
+        (default): float32, as SB3.
     :param kwargs: all other arguments of :class:`stable_baselines3.common.policies.ActorCriticPolicy`
     """
 
@@ -304,6 +357,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         critic_net_arch: list[int] | list[list[int]] | None = None,
         shared_actor: bool = False,
         neighbor_encoder: dict[str, Any] | None = None,
+        mixed_precision: bool = False,
         **kwargs: Any,
     ):
         if critic not in CRITIC_MODES:
@@ -321,6 +375,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         if self.shared_actor:
             _check_agent_slots(observation_space, action_space, self.n_critics)
         self.neighbor_encoder = _normalize_neighbor_encoder(neighbor_encoder, self.shared_actor)
+        self.mixed_precision = bool(mixed_precision)
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, *args, **kwargs)
 
     @property
@@ -336,6 +391,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
             critic_net_arch=self.critic_net_arch,
             shared_actor=self.shared_actor,
             neighbor_encoder=self.neighbor_encoder,
+            mixed_precision=self.mixed_precision,
         )
         return data
 
@@ -350,7 +406,8 @@ class MultiCriticPolicy(ActorCriticPolicy):
             vf_arch = self.critic_net_arch
         # A shared actor replaces the extractor's policy network below; the extractor then passes the features on.
         actor_arch = [] if self.shared_actor else pi_arch
-        self.mlp_extractor = MlpExtractor(
+        extractor_class = MixedPrecisionMlpExtractor if self.mixed_precision else MlpExtractor
+        self.mlp_extractor = extractor_class(
             self.features_dim,
             net_arch=dict(pi=list(actor_arch), vf=list(vf_arch)),
             activation_fn=self.activation_fn,
@@ -401,13 +458,15 @@ class MultiCriticPolicy(ActorCriticPolicy):
             if self.ortho_init:
                 self.value_net.apply(lambda module: self.init_weights(module, gain=1))
         elif isinstance(self.critic_net_arch[0], list):
-            self.value_net = CriticList(latent_dim_vf, self.critic_net_arch, self.activation_fn)
+            self.value_net = CriticList(latent_dim_vf, self.critic_net_arch, self.activation_fn, self.mixed_precision)
             if self.ortho_init:
                 for critic in self.value_net.critics:
                     critic[:-1].apply(lambda module: self.init_weights(module, gain=np.sqrt(2)))
                     critic[-1].apply(lambda module: self.init_weights(module, gain=1))
         else:
-            self.value_net = EnsembleCritic(self.n_critics, latent_dim_vf, self.critic_net_arch, self.activation_fn)
+            self.value_net = EnsembleCritic(
+                self.n_critics, latent_dim_vf, self.critic_net_arch, self.activation_fn, self.mixed_precision
+            )
             if self.ortho_init:
                 self.value_net.reset_parameters(hidden_gain=np.sqrt(2), output_gain=1.0)
         self.value_net.to(self.device)
