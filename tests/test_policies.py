@@ -478,7 +478,7 @@ def test_mixed_precision_trains_saves_and_loads(tmp_path):
     )  # fmt: skip
     model.learn(128)
     assert model.logger.name_to_value["train/clip_fraction"] == 0.0
-    assert model.logger.name_to_value["train/approx_kl"] == pytest.approx(0.0, abs=1e-6)
+    assert model.logger.name_to_value["train/approx_kl"] == 0.0  # float32 rollout log-probs would give about 1e-8
     model.save(tmp_path / "model.zip")
     loaded = MultiCriticPPO.load(tmp_path / "model.zip")
     assert loaded.policy.mixed_precision
