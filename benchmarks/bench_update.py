@@ -18,6 +18,7 @@ Runs alternate; the table shows medians. Writes ``benchmarks/results/bench_updat
 
     python benchmarks/bench_update.py [--critics single hybrid multi] [--drones 4] [--repeats 3]
         [--n-envs 64] [--n-steps 128] [--batch-size 2048] [--n-epochs 5] [--arch 128 128] [--neighbors 3]
+        [--mixed-precision]
 """
 
 import argparse
@@ -59,7 +60,7 @@ def build_model(args: argparse.Namespace, critic: str) -> MultiCriticPPO:
         n_steps=args.n_steps,
         batch_size=args.batch_size,
         n_epochs=args.n_epochs,
-        policy_kwargs=dict(shared_actor=True, net_arch=dict(pi=args.arch, vf=args.arch)),
+        policy_kwargs=dict(shared_actor=True, net_arch=dict(pi=args.arch, vf=args.arch), mixed_precision=args.mixed_precision),
         seed=0,
     )
     model.learn(args.n_steps * args.n_envs)
@@ -140,6 +141,7 @@ def main() -> None:
     parser.add_argument("--n-epochs", type=int, default=5)
     parser.add_argument("--arch", type=int, nargs="+", default=[128, 128])
     parser.add_argument("--neighbors", type=int, default=3)
+    parser.add_argument("--mixed-precision", action="store_true", help="the policy's mixed_precision (bfloat16 hidden layers)")
     parser.add_argument("--output", type=Path, default=Path(__file__).parent / "results" / "bench_update.json")
     args = parser.parse_args()
     configure_cpu_training()
