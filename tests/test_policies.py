@@ -11,13 +11,7 @@ from torch import nn
 
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
 from sb3_multicritic.common.distributions import AgentwiseStateDependentNoiseDistribution, log_prob_per_dim, n_action_dims
-from sb3_multicritic.common.policies import (
-    AgentwiseMLP,
-    CriticList,
-    EnsembleCritic,
-    MultiCriticPolicy,
-    NeighborSetMLP,
-)
+from sb3_multicritic.common.policies import AgentwiseMLP, CriticList, EnsembleCritic, MultiCriticPolicy, NeighborSetMLP
 from sb3_multicritic.common.vec_env import make_vec_env_from_id
 
 
