@@ -11,7 +11,14 @@ from torch import nn
 
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
 from sb3_multicritic.common.distributions import AgentwiseStateDependentNoiseDistribution, log_prob_per_dim, n_action_dims
-from sb3_multicritic.common.policies import AgentwiseMLP, CriticList, EnsembleCritic, MultiCriticPolicy, NeighborSetMLP
+from sb3_multicritic.common.policies import (
+    AgentwiseMLP,
+    Bfloat16Tanh,
+    CriticList,
+    EnsembleCritic,
+    MultiCriticPolicy,
+    NeighborSetMLP,
+)
 from sb3_multicritic.common.vec_env import make_vec_env_from_id
 
 
@@ -478,3 +485,47 @@ def test_mixed_precision_trains_saves_and_loads(tmp_path):
     assert loaded.policy.mixed_precision
     obs = np.random.default_rng(0).uniform(-1, 1, (4, 8)).astype(np.float32)
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+def test_bfloat16_tanh_equals_torch_tanh_bit_for_bit():
+    """Values and gradients of :class:`Bfloat16Tanh` equal ``torch.tanh``'s exactly, on a strided input of several
+    pieces; float32 goes through ``torch.tanh``."""
+    th.manual_seed(0)
+    inputs = (3 * th.randn(3, 50_000, 2)).bfloat16().transpose(0, 2).requires_grad_()  # not contiguous
+    grad = th.randn(inputs.shape).bfloat16()
+    output = Bfloat16Tanh()(inputs)
+    output.backward(grad)
+    expected_inputs = inputs.detach().clone().requires_grad_()
+    expected = th.tanh(expected_inputs)
+    expected.backward(grad)
+    assert output.dtype == th.bfloat16 and output.shape == expected.shape
+    assert th.equal(output, expected) and th.equal(inputs.grad, expected_inputs.grad)
+    single = th.randn(5, 3)
+    assert th.equal(Bfloat16Tanh()(single), th.tanh(single))
+
+
+@pytest.mark.parametrize("critic", ["single", "hybrid", "multi"])
+def test_mixed_precision_tanh_layers_compute_what_torch_tanh_computes(critic):
+    """A mixed-precision policy's hidden tanh layers are :class:`Bfloat16Tanh` (``activation_fn`` saved as
+    ``nn.Tanh``); with each put back to ``nn.Tanh``, values, action means and every gradient are the same bits."""
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=2))
+    policy_kwargs = dict(shared_actor=critic != "single", mixed_precision=True, net_arch=dict(pi=[32, 32], vf=[32, 32]))
+    fast = MultiCriticPPO("MlpPolicy", env, critic=critic, seed=0, policy_kwargs=policy_kwargs).policy
+    plain = MultiCriticPPO("MlpPolicy", env, critic=critic, seed=0, policy_kwargs=policy_kwargs).policy
+    plain.load_state_dict(fast.state_dict())
+    replaced = 0
+    for module in list(plain.modules()):
+        for name, child in module.named_children():
+            if isinstance(child, Bfloat16Tanh):
+                setattr(module, name, nn.Tanh())
+                replaced += 1
+    assert replaced >= 3 and not any(isinstance(m, Bfloat16Tanh) for m in plain.modules())
+    assert fast._get_constructor_parameters()["activation_fn"] is nn.Tanh
+    obs = th.randn(64, 8)
+    outputs = []
+    for policy in (fast, plain):
+        distribution, values = policy.evaluate_distribution(obs)
+        mean = distribution.distribution.mean
+        (values.sum() + distribution.log_prob(mean.detach() + 0.1).sum()).backward()
+        outputs.append([mean, values] + [p.grad for p in policy.parameters()])
+    assert all(th.equal(a, b) for a, b in zip(*outputs, strict=True))

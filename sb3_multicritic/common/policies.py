@@ -37,6 +37,61 @@ def hidden_autocast(device: th.device, enabled: bool) -> th.autocast:
     return th.autocast(device_type=device.type, dtype=th.bfloat16, enabled=enabled)
 
 
+#: Elements per piece of :func:`tanh_via_float32`: its float32 buffer (256 KiB) stays in the core's L2 cache.
+_TANH_PIECE = 1 << 16
+
+
+def tanh_via_float32(inputs: th.Tensor) -> th.Tensor:
+    """
+    ``tanh`` of a bfloat16 tensor computed in float32 and rounded back, piece by piece: the same values as
+    ``torch.tanh`` (which rounds its float32 result too), in about half its time on CPU (PyTorch's vectorized
+    ``tanh`` covers float32 only).
+
+    :param inputs: a bfloat16 tensor
+    :return: ``torch.tanh(inputs)``, bfloat16, contiguous
+    """
+    flat = inputs.contiguous().view(-1)
+    output = th.empty_like(flat)
+    buffer = th.empty(min(_TANH_PIECE, flat.numel()), dtype=th.float32, device=flat.device)
+    for start in range(0, flat.numel(), _TANH_PIECE):
+        stop = min(start + _TANH_PIECE, flat.numel())
+        piece = buffer[: stop - start]
+        piece.copy_(flat[start:stop]).tanh_()
+        output[start:stop].copy_(piece)
+    return output.view(inputs.shape)
+
+
+class _Bfloat16TanhFunction(th.autograd.Function):
+    """``tanh`` through :func:`tanh_via_float32`, differentiated like ``torch.tanh`` (from its output)."""
+
+    @staticmethod
+    def forward(ctx: Any, inputs: th.Tensor) -> th.Tensor:
+        output = tanh_via_float32(inputs)
+        ctx.save_for_backward(output)
+        return output
+
+    @staticmethod
+    def backward(ctx: Any, grad_output: th.Tensor) -> th.Tensor:
+        (output,) = ctx.saved_tensors
+        return th.ops.aten.tanh_backward(grad_output, output)
+
+
+class Bfloat16Tanh(nn.Tanh):
+    """``nn.Tanh`` for the hidden layers of a ``mixed_precision`` policy: bfloat16 inputs go through
+    :func:`tanh_via_float32` (same values and gradients as ``torch.tanh``), others through ``torch.tanh``."""
+
+    def forward(self, inputs: th.Tensor) -> th.Tensor:
+        if inputs.dtype == th.bfloat16 and inputs.device.type == "cpu":
+            return _Bfloat16TanhFunction.apply(inputs)
+        return super().forward(inputs)
+
+
+def hidden_activation(activation_fn: type[nn.Module], mixed_precision: bool) -> type[nn.Module]:
+    """The activation class the hidden layers use: :class:`Bfloat16Tanh` for ``nn.Tanh`` in mixed precision,
+    ``activation_fn`` otherwise."""
+    return Bfloat16Tanh if mixed_precision and activation_fn is nn.Tanh else activation_fn
+
+
 class MixedPrecisionMlpExtractor(MlpExtractor):
     """SB3's ``MlpExtractor`` whose policy and value networks run under :func:`hidden_autocast`, their latent
     codes returned in float32 (so that the heads after them compute in float32)."""
@@ -77,7 +132,7 @@ class EnsembleCritic(nn.Module):
         self.n_critics = n_critics
         self.mixed_precision = mixed_precision
         self.net_arch = list(net_arch)
-        self.activation = activation_fn()
+        self.activation = hidden_activation(activation_fn, mixed_precision)()
         dims = [input_dim, *self.net_arch]
         self.weights = nn.ParameterList(
             [nn.Parameter(th.empty(n_critics, d_in, d_out)) for d_in, d_out in zip(dims, dims[1:])]
@@ -126,8 +181,17 @@ class EnsembleCritic(nn.Module):
         """
         hidden = features.expand(self.n_critics, *features.shape)  # (k, batch, input_dim), a view
         with hidden_autocast(features.device, self.mixed_precision):
-            for weight, bias in zip(self.weights, self.biases):
-                hidden = self.activation(th.baddbmm(bias, hidden, weight))
+            for index, (weight, bias) in enumerate(zip(self.weights, self.biases)):
+                if index == 0:
+                    # The members share their input: the first layer as one product with the members' weights side
+                    # by side, (batch, input_dim) @ (input_dim, k * h), 2-3x faster than a batched product of the
+                    # broadcast input; its output (batch, k, h) is read as (k, batch, h) without a copy.
+                    k, input_dim, width = weight.shape
+                    joint_weight = weight.transpose(0, 1).reshape(input_dim, k * width)
+                    hidden = self.activation(th.addmm(bias.view(k * width), features, joint_weight))
+                    hidden = hidden.view(-1, k, width).transpose(0, 1)
+                else:
+                    hidden = self.activation(th.baddbmm(bias, hidden, weight))
         hidden = hidden.float()
         # The output layer as one more batched product: (k, batch, h) @ (k, h, 1); a broadcast multiply and sum
         # costs more, forward and backward.
@@ -153,7 +217,8 @@ class CriticList(nn.Module):
         mixed_precision: bool = False,
     ):
         super().__init__()
-        self.critics = nn.ModuleList(nn.Sequential(*create_mlp(input_dim, 1, list(arch), activation_fn)) for arch in net_archs)
+        activation = hidden_activation(activation_fn, mixed_precision)
+        self.critics = nn.ModuleList(nn.Sequential(*create_mlp(input_dim, 1, list(arch), activation)) for arch in net_archs)
         self.mixed_precision = mixed_precision
 
     def _value(self, critic: nn.Sequential, features: th.Tensor) -> th.Tensor:
@@ -407,16 +472,17 @@ class MultiCriticPolicy(ActorCriticPolicy):
         # A shared actor replaces the extractor's policy network below; the extractor then passes the features on.
         actor_arch = [] if self.shared_actor else pi_arch
         extractor_class = MixedPrecisionMlpExtractor if self.mixed_precision else MlpExtractor
+        activation_fn = hidden_activation(self.activation_fn, self.mixed_precision)
         self.mlp_extractor = extractor_class(
             self.features_dim,
             net_arch=dict(pi=list(actor_arch), vf=list(vf_arch)),
-            activation_fn=self.activation_fn,
+            activation_fn=activation_fn,
             device=self.device,
         )
         if self.shared_actor:
             slot_dim = self.features_dim // self.n_critics
             if self.neighbor_encoder is None:
-                actor: nn.Module = AgentwiseMLP(self.n_critics, slot_dim, pi_arch, self.activation_fn)
+                actor: nn.Module = AgentwiseMLP(self.n_critics, slot_dim, pi_arch, activation_fn)
             else:
                 encoder = self.neighbor_encoder
                 actor = NeighborSetMLP(
@@ -427,7 +493,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
                     encoder["net_arch"],
                     encoder["pooling"],
                     pi_arch,
-                    self.activation_fn,
+                    activation_fn,
                 )
             self.mlp_extractor.policy_net = actor.to(self.device)
             self.mlp_extractor.latent_dim_pi = self.n_critics * actor.out_dim
