@@ -403,7 +403,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         ``net_arch["pi"]`` then runs on the own features with the pooled encoding. None: the plain shared MLP.
     :param mixed_precision: the hidden layers of actor and critics under ``torch.autocast`` to bfloat16 (see
         :func:`hidden_autocast`); the heads (action mean, values), the distribution and the losses stay float32.
-        On a CPU with AMX or AVX512-BF16 the update runs up to 1.4x faster (the most for many critics on a wide
+        On a CPU with AMX or AVX512-BF16 the update runs up to 1.6x faster (the most for many critics on a wide
         joint observation: ``benchmarks/bench_train.py --mixed-precision``); elsewhere it may be slower. False
         (default): float32, as SB3.
     :param kwargs: all other arguments of :class:`stable_baselines3.common.policies.ActorCriticPolicy`
