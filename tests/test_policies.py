@@ -500,8 +500,29 @@ def test_bfloat16_tanh_equals_torch_tanh_bit_for_bit():
     expected.backward(grad)
     assert output.dtype == th.bfloat16 and output.shape == expected.shape
     assert th.equal(output, expected) and th.equal(inputs.grad, expected_inputs.grad)
+    with th.no_grad():  # the rollout's path, without the autograd function
+        assert th.equal(Bfloat16Tanh()(inputs), expected)
     single = th.randn(5, 3)
     assert th.equal(Bfloat16Tanh()(single), th.tanh(single))
+
+
+def test_ensemble_first_layer_reads_as_one_matrix_through_training_and_loading():
+    """The first layer's (k, in, out) weights are stored input-major: (in, k * out) is a view, also after an
+    optimizer step and a load_state_dict of contiguous weights; the state dict keeps the (k, in, out) shape."""
+    ensemble = EnsembleCritic(5, 7, [16, 8], nn.Tanh)
+    optimizer = th.optim.Adam(ensemble.parameters())
+    ensemble(th.randn(3, 7)).sum().backward()
+    optimizer.step()
+    state = {key: value.contiguous() for key, value in ensemble.state_dict().items()}
+    assert state["weights.0"].shape == (5, 7, 16)
+    loaded = EnsembleCritic(5, 7, [16, 8], nn.Tanh)
+    loaded.load_state_dict(state)
+    for module in (ensemble, loaded):
+        first = module.weights[0]
+        assert first.transpose(0, 1).reshape(7, 5 * 16).data_ptr() == first.data_ptr()
+        assert first.transpose(0, 1).is_contiguous()
+    features = th.randn(4, 7)
+    assert th.equal(loaded(features), ensemble(features))
 
 
 @pytest.mark.parametrize("critic", ["single", "hybrid", "multi"])

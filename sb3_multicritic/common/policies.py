@@ -81,9 +81,11 @@ class Bfloat16Tanh(nn.Tanh):
     :func:`tanh_via_float32` (same values and gradients as ``torch.tanh``), others through ``torch.tanh``."""
 
     def forward(self, inputs: th.Tensor) -> th.Tensor:
-        if inputs.dtype == th.bfloat16 and inputs.device.type == "cpu":
+        if inputs.dtype != th.bfloat16 or inputs.device.type != "cpu":
+            return super().forward(inputs)
+        if th.is_grad_enabled() and inputs.requires_grad:
             return _Bfloat16TanhFunction.apply(inputs)
-        return super().forward(inputs)
+        return tanh_via_float32(inputs)  # the rollout: no graph to record
 
 
 def hidden_activation(activation_fn: type[nn.Module], mixed_precision: bool) -> type[nn.Module]:
@@ -134,9 +136,12 @@ class EnsembleCritic(nn.Module):
         self.net_arch = list(net_arch)
         self.activation = hidden_activation(activation_fn, mixed_precision)()
         dims = [input_dim, *self.net_arch]
+        # Each layer's weights are (n_critics, in, out); the first layer's are stored input-major, (in, n_critics,
+        # out) in memory, so that forward reads them as one (in, n_critics * out) matrix without a copy.
         self.weights = nn.ParameterList(
-            [nn.Parameter(th.empty(n_critics, d_in, d_out)) for d_in, d_out in zip(dims, dims[1:])]
+            [nn.Parameter(th.empty(dims[0], n_critics, dims[1]).transpose(0, 1))] if self.net_arch else []
         )
+        self.weights.extend(nn.Parameter(th.empty(n_critics, d_in, d_out)) for d_in, d_out in zip(dims[1:], dims[2:]))
         self.biases = nn.ParameterList([nn.Parameter(th.empty(n_critics, 1, d_out)) for d_out in dims[1:]])
         self.output_weight = nn.Parameter(th.empty(n_critics, dims[-1]))
         self.output_bias = nn.Parameter(th.empty(n_critics))
@@ -184,8 +189,9 @@ class EnsembleCritic(nn.Module):
             for index, (weight, bias) in enumerate(zip(self.weights, self.biases)):
                 if index == 0:
                     # The members share their input: the first layer as one product with the members' weights side
-                    # by side, (batch, input_dim) @ (input_dim, k * h), 2-3x faster than a batched product of the
-                    # broadcast input; its output (batch, k, h) is read as (k, batch, h) without a copy.
+                    # by side, (batch, input_dim) @ (input_dim, k * h) (a view of the input-major weights), 2-3x
+                    # faster than a batched product of the broadcast input in bfloat16; its output (batch, k, h) is
+                    # read as (k, batch, h) without a copy.
                     k, input_dim, width = weight.shape
                     joint_weight = weight.transpose(0, 1).reshape(input_dim, k * width)
                     hidden = self.activation(th.addmm(bias.view(k * width), features, joint_weight))
