@@ -312,6 +312,8 @@ def test_multi_and_hybrid_vs_single_rows_difference_ratio_and_welch_test():
     assert "| E | 4 | 4 | -3 | 7 | n/a |" in multi  # no ratio of a negative mean
     p_value = stats.ttest_ind([10.0, 11.0, 15.0], [9.0, 10.0, 11.0], equal_var=False).pvalue
     assert hybrid.count("| E |") == 1 and f"| E | 2 | 12 | 10 | 2 | 1.20 | {p_value:.3g} |" in hybrid
+    one_seed = markdown_tables({("E", 5, "multi"): _cell([8.0]), ("E", 5, "single"): _cell([4.0, 6.0])})
+    assert "| E | 5 | 8 | 5 | 3 | 1.60 | n/a (one seed) |" in one_seed  # no test of a single value
     navigation = {
         ("quad_envs/MultiQuadNav-v0", 4, critic): _cell(values)
         for critic, values in (("multi", [3.0, 5.0]), ("single", [1.0, 3.0]))

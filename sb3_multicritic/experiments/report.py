@@ -160,10 +160,9 @@ def welch_table(summary: dict[tuple[str, int, str], dict[str, Any]], keys: list[
         if other and single:
             a, b = other["aggregated_reward"], single["aggregated_reward"]
             ratio = f"{a['mean'] / b['mean']:.2f}" if a["mean"] > 0 and b["mean"] > 0 else "n/a"  # needs positive means
-            row = (
-                f"| {env_id} | {n} | {a['mean']:.4g} | {b['mean']:.4g} | {a['mean'] - b['mean']:.4g} | {ratio} | "
-                f"{welch_p_value(a['values'], b['values']):.3g} |"
-            )
+            p_value = welch_p_value(a["values"], b["values"])
+            tested = "n/a (one seed)" if np.isnan(p_value) else f"{p_value:.3g}"  # the test needs two values per arm
+            row = f"| {env_id} | {n} | {a['mean']:.4g} | {b['mean']:.4g} | {a['mean'] - b['mean']:.4g} | {ratio} | {tested} |"
             if paper:
                 reported = PAPER_MULTI_OVER_SINGLE.get(n) if "MultiQuadNav" in env_id else None
                 row += f" {reported:.2f} |" if reported else (" ~1 |" if n == 2 and "MultiQuadNav" in env_id else " |")
