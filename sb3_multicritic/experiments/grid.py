@@ -29,7 +29,7 @@ from sb3_multicritic.zoo.entry import training_setup, zoo_env_kwargs, zoo_hyperp
 #: Every profile trains the from-scratch entry (``zoo_configs/mcppo_from_scratch.yml``, on the batched env) with the
 #: same hyperparameters for every critic mode. ``quick`` fits the 2-core development machine in under an hour;
 #: ``local`` is the paper's fleets at the entry's own budget, 6M steps per run (where its 4-drone curves flatten),
-#: about 20 hours of that machine with two workers, run over several sessions; ``paper`` is the paper's own budget
+#: about 22 hours of that machine with two workers, run over several sessions; ``paper`` is the paper's own budget
 #: (8 seeds of 150K episodes, at most 240 steps each: 36M steps per run), for a cluster.
 _FROM_SCRATCH = dict(env_id="quad_envs/MultiQuadNav-v0", critics=list(CRITIC_MODES), config="mcppo_from_scratch")
 _PAPER_FLEETS = [2, 3, 4, 5, 6, 7, 10, 14]
