@@ -52,7 +52,7 @@ def test_tiny_grid_runs_and_its_report_has_every_row(tmp_path, backend):
         assert run["wall_seconds"] > 0 and run["machine"]["cpus"] >= 1
     report = write_report(tmp_path / "results", tmp_path / "report").read_text()
     assert "4 runs; budget per run: 512 env steps; seeds 0..1 (2); deterministic evaluation over 2 episodes" in report
-    assert '"n_steps": 64' in report and "- Machine: " in report
+    assert '"n_steps": 64' in report and "- Machine (4 runs): " in report
     for critic in ("single", "multi"):
         assert report.count(f"| quad_envs/MultiQuadNav-v0 | 2 | {critic} | 2 |") == 2  # in both tables
     assert "| quad_envs/MultiQuadNav-v0 | 2 | " in report.split("Welch")[1]

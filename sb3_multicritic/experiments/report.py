@@ -2,7 +2,7 @@
 
 import csv
 import json
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Any
 
@@ -94,11 +94,12 @@ def setup_lines(runs: list[dict[str, Any]]) -> list[str]:
         lines.append(
             f"- Wall time: {sum(walls) / 3600:.2f} h of runs in all (median {np.median(walls):.0f} s per run, one core each)."
         )
-    for described in sorted({json.dumps(run["machine"], sort_keys=True) for run in runs if "machine" in run}):
+    machines = Counter(json.dumps(run["machine"], sort_keys=True) for run in runs if "machine" in run)
+    for described, count in sorted(machines.items()):
         m = json.loads(described)
         lines.append(
-            f"- Machine: {m['platform']}, {m['cpus']} CPUs, Python {m['python']}, torch {m['torch']}, "
-            f"Stable-Baselines3 {m['stable_baselines3']}, Gymnasium {m['gymnasium']}."
+            f"- Machine ({count} {'run' if count == 1 else 'runs'}): {m['platform']}, {m['cpus']} CPUs, Python {m['python']}, "
+            f"torch {m['torch']}, Stable-Baselines3 {m['stable_baselines3']}, Gymnasium {m['gymnasium']}."
         )
     return [*lines, ""]
 
