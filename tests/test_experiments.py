@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from sb3_multicritic.common import callbacks
+from sb3_multicritic.common.policies import native_bfloat16
 from sb3_multicritic.experiments import (
     RunSpec,
     collect,
@@ -53,6 +54,8 @@ def test_tiny_grid_runs_and_its_report_has_every_row(tmp_path, backend):
     report = write_report(tmp_path / "results", tmp_path / "report").read_text()
     assert "4 runs; budget per run: 512 env steps; seeds 0..1 (2); deterministic evaluation over 2 episodes" in report
     assert '"n_steps": 64' in report and "- Machine (4 runs): " in report
+    assert all(run["machine"]["native_bfloat16"] is native_bfloat16("cpu") for run in runs)
+    assert ("no native bfloat16 (mixed_precision hidden layers in float32)" in report) is not native_bfloat16("cpu")
     for critic in ("single", "multi"):
         assert report.count(f"| quad_envs/MultiQuadNav-v0 | 2 | {critic} | 2 |") == 2  # in both tables
     assert "| quad_envs/MultiQuadNav-v0 | 2 | " in report.split("Welch")[1]

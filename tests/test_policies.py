@@ -10,6 +10,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from torch import nn
 
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
+from sb3_multicritic.common import policies
 from sb3_multicritic.common.distributions import AgentwiseStateDependentNoiseDistribution, log_prob_per_dim, n_action_dims
 from sb3_multicritic.common.policies import (
     AgentwiseMLP,
@@ -18,6 +19,7 @@ from sb3_multicritic.common.policies import (
     EnsembleCritic,
     MultiCriticPolicy,
     NeighborSetMLP,
+    native_bfloat16,
 )
 from sb3_multicritic.common.vec_env import make_vec_env_from_id
 
@@ -434,6 +436,12 @@ def test_cnn_policy():
     assert model.policy.predict_values(model.policy.obs_to_tensor(env.reset())[0]).shape == (1, 2)
 
 
+@pytest.fixture
+def native_bfloat16_cpu(monkeypatch):
+    """The bfloat16 path whatever this CPU is (emulated where it has no AMX or AVX-512 BF16: slower, same values)."""
+    monkeypatch.setattr(policies, "native_bfloat16", lambda device_type: True)
+
+
 @pytest.mark.parametrize(
     ("critic", "policy_kwargs"),
     [
@@ -443,6 +451,7 @@ def test_cnn_policy():
         ("multi", dict(critic_net_arch=[[16], [8, 8]])),
     ],
 )
+@pytest.mark.usefixtures("native_bfloat16_cpu")
 def test_mixed_precision_runs_the_hidden_layers_in_bfloat16_and_the_heads_in_float32(critic, policy_kwargs):
     """Every hidden layer's product (the input of each activation) is bfloat16, the action mean and the values
     are float32 and within bfloat16's rounding of the float32 policy with the same weights; parameters and
@@ -469,6 +478,42 @@ def test_mixed_precision_runs_the_hidden_layers_in_bfloat16_and_the_heads_in_flo
     assert all(p.dtype == th.float32 and (p.grad is None or p.grad.dtype == th.float32) for p in mixed.policy.parameters())
 
 
+@pytest.mark.parametrize(("critic", "shared_actor"), [("single", False), ("hybrid", True), ("multi", True)])
+def test_mixed_precision_without_native_bfloat16_runs_float32_and_warns(monkeypatch, critic, shared_actor):
+    """On a device without native bfloat16 products a mixed-precision policy computes what the float32 policy
+    with the same weights computes, bit for bit, keeps its setting, and says so once."""
+    monkeypatch.setattr(policies, "native_bfloat16", lambda device_type: False)
+    policies._warn_float32_fallback.cache_clear()
+    env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=2))
+    kwargs = dict(shared_actor=shared_actor, net_arch=dict(pi=[32, 32], vf=[32, 32]))
+    exact = MultiCriticPPO("MlpPolicy", env, critic=critic, seed=0, policy_kwargs=kwargs).policy
+    mixed = MultiCriticPPO("MlpPolicy", env, critic=critic, seed=0, policy_kwargs=dict(kwargs, mixed_precision=True)).policy
+    mixed.load_state_dict(exact.state_dict())
+    obs = th.randn(64, 8)
+    with pytest.warns(UserWarning, match="no native bfloat16 matrix products .* hidden layers run in float32"):
+        distribution, values = mixed.evaluate_distribution(obs)
+    expected_distribution, expected_values = exact.evaluate_distribution(obs)
+    assert th.equal(values, expected_values)
+    assert th.equal(distribution.distribution.mean, expected_distribution.distribution.mean)
+    assert mixed.mixed_precision and mixed._get_constructor_parameters()["mixed_precision"]
+    policies._warn_float32_fallback.cache_clear()
+
+
+def test_native_bfloat16_reads_torch_cpu_probes(monkeypatch):
+    """A CPU computes bfloat16 natively with AMX or AVX-512 BF16; without them, or where torch has renamed its
+    probes, it does not; a device type with no bfloat16 support known here does not either."""
+    probe = native_bfloat16.__wrapped__  # uncached
+    for amx, avx512 in [(True, False), (False, True), (False, False)]:
+        monkeypatch.setattr(th.cpu, "_is_amx_tile_supported", lambda amx=amx: amx, raising=False)
+        monkeypatch.setattr(th.cpu, "_is_avx512_bf16_supported", lambda avx512=avx512: avx512, raising=False)
+        assert probe("cpu") is (amx or avx512)
+    monkeypatch.delattr(th.cpu, "_is_amx_tile_supported")
+    monkeypatch.delattr(th.cpu, "_is_avx512_bf16_supported")
+    assert probe("cpu") is False
+    assert probe("mps") is False
+
+
+@pytest.mark.usefixtures("native_bfloat16_cpu")
 def test_mixed_precision_trains_saves_and_loads(tmp_path):
     """learn() with the bfloat16 hidden layers: the first epoch's ratio is 1 (the rollout and the update compute
     the same log-probabilities), and the setting survives save/load."""
@@ -526,6 +571,7 @@ def test_ensemble_first_layer_reads_as_one_matrix_through_training_and_loading()
 
 
 @pytest.mark.parametrize("critic", ["single", "hybrid", "multi"])
+@pytest.mark.usefixtures("native_bfloat16_cpu")
 def test_mixed_precision_tanh_layers_compute_what_torch_tanh_computes(critic):
     """A mixed-precision policy's hidden tanh layers are :class:`Bfloat16Tanh` (``activation_fn`` saved as
     ``nn.Tanh``); with each put back to ``nn.Tanh``, values, action means and every gradient are the same bits."""

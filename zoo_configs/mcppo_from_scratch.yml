@@ -10,7 +10,7 @@
 # (without it 15-20% of the action means leave [-1, 1] and the policy settles on straight flights), 80% of the
 # training episodes head-on (swap_probability), a collision margin while training (collision_margin: the drones learn
 # to pass 0.26 m apart, the task counts 0.2 m) and 10 epochs per rollout; the networks' hidden layers in bfloat16
-# (mixed_precision: 1.3x the training steps/s here, on a CPU with AMX).
+# (mixed_precision: 1.3x the training steps/s on a CPU with AMX; float32 where the CPU has no native bfloat16).
 # Measured in float32 (one core, about 3,800 training steps/s as SB3's time/fps with two runs side by side, 6M steps
 # in about 27 min), drones at target / episodes with a collision at 6M steps over the 100 evaluation episodes: seed 0
 # 91.7% / 5%, seed 1 93.8% / 5%, seed 2 91.2% / 8%, seed 3 94.0% / 5% (the bar, 90% / 5%, met on three seeds of

@@ -1,7 +1,8 @@
 """Actor-critic policies with one value output per reward component."""
 
+import warnings
 from collections.abc import Sequence
-from functools import partial
+from functools import cache, partial
 from typing import Any
 
 import numpy as np
@@ -25,15 +26,46 @@ from sb3_multicritic.common.distributions import (
 )
 from sb3_multicritic.common.type_aliases import CRITIC_MODES, CriticMode, n_value_outputs
 
+#: torch's probes of a CPU's native bfloat16 matrix products (private: a release that renames one reads as "not native").
+_CPU_BFLOAT16_PROBES = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+
+
+@cache
+def native_bfloat16(device_type: str) -> bool:
+    """
+    Whether a device computes bfloat16 matrix products in hardware: a CUDA GPU that supports bfloat16, a CPU with
+    AMX or AVX-512 BF16. Elsewhere (e.g. an AVX2-only CPU) oneDNN emulates them, about 20x slower than float32.
+
+    :param device_type: ``"cpu"``, ``"cuda"``, ...
+    """
+    if device_type == "cuda":
+        return th.cuda.is_bf16_supported()
+    if device_type == "cpu":
+        return any(getattr(th.cpu, probe, lambda: False)() for probe in _CPU_BFLOAT16_PROBES)
+    return False
+
+
+@cache
+def _warn_float32_fallback(device_type: str) -> None:
+    warnings.warn(
+        f"mixed_precision: this {device_type} has no native bfloat16 matrix products (on a CPU: AMX or AVX-512 BF16), "
+        "so the hidden layers run in float32 (emulated bfloat16 would be about 20x slower)",
+        stacklevel=3,
+    )
+
 
 def hidden_autocast(device: th.device, enabled: bool) -> th.autocast:
     """
     The region of the hidden layers of a ``mixed_precision`` policy: ``torch.autocast`` to bfloat16 (matrix
-    products in bfloat16 with float32 accumulation; parameters, gradients and optimizer state stay float32).
+    products in bfloat16 with float32 accumulation; parameters, gradients and optimizer state stay float32) where
+    the device computes bfloat16 natively (:func:`native_bfloat16`); elsewhere float32, with a warning (once).
 
     :param device: the device of the inputs
     :param enabled: False: a no-op (float32 throughout)
     """
+    if enabled and not native_bfloat16(device.type):
+        _warn_float32_fallback(device.type)
+        enabled = False
     return th.autocast(device_type=device.type, dtype=th.bfloat16, enabled=enabled)
 
 
@@ -410,8 +442,10 @@ class MultiCriticPolicy(ActorCriticPolicy):
     :param mixed_precision: the hidden layers of actor and critics under ``torch.autocast`` to bfloat16 (see
         :func:`hidden_autocast`); the heads (action mean, values), the distribution and the losses stay float32.
         On a CPU with AMX or AVX512-BF16 the update runs up to 1.6x faster (the most for many critics on a wide
-        joint observation: ``benchmarks/bench_train.py --mixed-precision``); elsewhere it may be slower. False
-        (default): float32, as SB3.
+        joint observation: ``benchmarks/bench_train.py --mixed-precision``). Where the device has no native
+        bfloat16 products (:func:`native_bfloat16`; e.g. an AVX2-only CPU, where they would be about 20x slower)
+        the hidden layers run in float32 and a warning says so; the setting is kept (saved with the model, it
+        takes effect again on a machine that has them). False (default): float32, as SB3.
     :param kwargs: all other arguments of :class:`stable_baselines3.common.policies.ActorCriticPolicy`
     """
 

@@ -369,11 +369,14 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
 
 
 def machine() -> dict[str, Any]:
-    """Where a run ran: platform, CPU count and the versions that matter for its numbers."""
+    """Where a run ran: platform, CPU count, the versions that matter for its numbers and whether the CPU computes
+    bfloat16 natively (if not, a ``mixed_precision`` policy trained in float32)."""
     import gymnasium
     import pybullet
     import stable_baselines3
     import torch
+
+    from sb3_multicritic.common.policies import native_bfloat16
 
     return dict(
         platform=platform.platform(),
@@ -384,6 +387,7 @@ def machine() -> dict[str, Any]:
         stable_baselines3=stable_baselines3.__version__,
         gymnasium=gymnasium.__version__,
         pybullet_api=pybullet.getAPIVersion(),
+        native_bfloat16=native_bfloat16("cpu"),
     )
 
 

@@ -99,7 +99,11 @@ def setup_lines(runs: list[dict[str, Any]]) -> list[str]:
         m = json.loads(described)
         lines.append(
             f"- Machine ({count} {'run' if count == 1 else 'runs'}): {m['platform']}, {m['cpus']} CPUs, Python {m['python']}, "
-            f"torch {m['torch']}, Stable-Baselines3 {m['stable_baselines3']}, Gymnasium {m['gymnasium']}."
+            f"torch {m['torch']}, Stable-Baselines3 {m['stable_baselines3']}, Gymnasium {m['gymnasium']}"
+            + {True: ", native bfloat16", False: ", no native bfloat16 (mixed_precision hidden layers in float32)"}.get(
+                m.get("native_bfloat16"), ""
+            )
+            + "."
         )
     return [*lines, ""]
 
