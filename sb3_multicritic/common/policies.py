@@ -48,8 +48,8 @@ def native_bfloat16(device_type: str) -> bool:
 @cache
 def _warn_float32_fallback(device_type: str) -> None:
     warnings.warn(
-        f"mixed_precision: this {device_type} has no native bfloat16 matrix products (on a CPU: AMX or AVX-512 BF16), "
-        "so the hidden layers run in float32 (emulated bfloat16 would be about 20x slower)",
+        f"mixed_precision: no native bfloat16 matrix products on this {device_type} device (a CPU needs AMX or AVX-512 "
+        "BF16), so the hidden layers run in float32 (emulated bfloat16 would be about 20x slower)",
         stacklevel=3,
     )
 
