@@ -481,7 +481,7 @@ def test_mixed_precision_runs_the_hidden_layers_in_bfloat16_and_the_heads_in_flo
 @pytest.mark.parametrize(("critic", "shared_actor"), [("single", False), ("hybrid", True), ("multi", True)])
 def test_mixed_precision_without_native_bfloat16_runs_float32_and_warns(monkeypatch, critic, shared_actor):
     """On a device without native bfloat16 products a mixed-precision policy computes what the float32 policy
-    with the same weights computes, bit for bit, keeps its setting, and says so once."""
+    with the same weights computes, bit for bit, keeps its setting, and warns."""
     monkeypatch.setattr(policies, "native_bfloat16", lambda device_type: False)
     policies._warn_float32_fallback.cache_clear()
     env = make_vec_env(MultiAgentGoalEnv, n_envs=2, env_kwargs=dict(n_agents=2))
