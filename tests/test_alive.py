@@ -77,3 +77,29 @@ def test_removed_agents_are_masked_from_their_end():
             for t in range(1, 64):
                 if column[t - 1] == 1 and column[t] == 0:
                     assert dones[t - 1, env_idx, agent] == 1, "an agent's own end is a terminal for its critic"
+
+
+@pytest.mark.parametrize("ratio", ["per_agent", "per_dim"])
+def test_single_critic_with_per_agent_ratios_puts_its_advantage_in_every_unit(ratio):
+    """critic="single" with a ratio per agent or per dimension: each unit's ratio times the summed reward's
+    (normalized) advantage, computed by hand (per_dim crashed in the update before)."""
+    import torch as th
+
+    from sb3_multicritic.common.distributions import log_prob_per_dim
+    from sb3_multicritic.ppo_multicritic.ppo_multicritic import _evaluate_distribution
+
+    env = make_vec_env(lambda: MultiAgentGoalEnv(n_agents=2), n_envs=2, seed=0)
+    model = MultiCriticPPO("MlpPolicy", env, critic="single", ratio=ratio, n_steps=32, batch_size=64, seed=0)
+    model.learn(128)  # two rollouts and updates, so that the ratios of the last rollout's batch differ from 1
+    batch = next(model.rollout_buffer.get(64))
+    assert batch.advantages.shape == (64, 1)
+    with th.no_grad():
+        distribution, _ = _evaluate_distribution(model.policy, batch.observations)
+        per_dim = log_prob_per_dim(distribution, batch.actions)
+        units = per_dim if ratio == "per_dim" else per_dim.reshape(64, 2, -1).sum(dim=2)
+        ratios = th.exp(units - batch.old_log_prob)
+        advantage = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
+        expected = -th.min(advantage * ratios, advantage * th.clamp(ratios, 0.8, 1.2)).mean()
+        _, parts = model._losses(batch, 0.2, None, use_masks=False)
+    assert not th.allclose(ratios, th.ones_like(ratios))
+    th.testing.assert_close(parts["policy_loss"], expected)

@@ -463,3 +463,28 @@ def test_the_grid_checks_its_hyperparameter_file_as_the_launcher_does(tmp_path, 
     _shipped_entry_with(tmp_path, monkeypatch, n_stepz=64)
     with pytest.raises(ValueError, match="quad_envs/MultiQuadNav-v0: unknown key 'n_stepz'; expected an argument of"):
         zoo_hyperparams("quad_envs/MultiQuadNav-v0")
+
+
+def test_a_grid_overrides_keys_of_its_entry_and_checks_them_as_the_file_s(tmp_path):
+    from sb3_multicritic.experiments.__main__ import main
+
+    env_id = "quad_envs/MultiQuadNav-v0"
+    (spec,) = grid(env_id, [2], ["single"], 1, 100, config="mcppo_from_scratch", overrides={"ratio": "per_dim", "n_epochs": 3})
+    assert spec.hyperparams["ratio"] == "per_dim" and spec.hyperparams["n_epochs"] == 3
+    assert spec.hyperparams["bound_coef"] == 0.1 and spec.env_kwargs["swap_probability"] == 0.8  # the rest: the entry's
+    (spec,) = grid(env_id, [2], ["single"], 1, 100, config="mcppo_from_scratch", overrides={"env_kwargs": {"wind": "gusts"}})
+    assert spec.env_kwargs == {"wind": "gusts"}
+    for overrides, match in [
+        ({"ratoi": "per_dim"}, r"with the overrides \['ratoi'\]: quad_envs/MultiQuadNav-v0: unknown key 'ratoi'"),
+        ({"ratio": "per_step"}, r"ratio='per_step', expected one of \('joint', 'per_agent', 'per_dim'\)"),
+        ({"n_epochs": 2.5}, "n_epochs=2.5 has type float, expected int"),
+        ({"critic": "multi"}, "the grid sets critic itself .* use --critics"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            grid(env_id, [2], ["single"], 1, 100, config="mcppo_from_scratch", overrides=overrides)
+    argv = ["run", "--profile", "quick", "--root", str(tmp_path / "grid"), "--n-drones", "2", "--seeds", "1"]
+    with pytest.raises(ValueError, match="unknown key 'n_stepz'"):
+        main([*argv, "--hyperparams", "n_stepz:64"])
+    with pytest.raises(ValueError, match="--hyperparams expects key:value pairs, got 'n_steps'"):
+        main([*argv, "--hyperparams", "n_steps"])
+    assert not (tmp_path / "grid").exists()

@@ -3,6 +3,7 @@
 python -m sb3_multicritic.experiments run --profile quick --root results/quick
 python -m sb3_multicritic.experiments run --profile local --root results/local --workers 2
 python -m sb3_multicritic.experiments run --profile quick --root results/warm --conf-file zoo_configs/mcppo.yml
+python -m sb3_multicritic.experiments run --profile local --root results/joint --critics multi --hyperparams ratio:joint
 python -m sb3_multicritic.experiments run --profile paper --root results/paper --backend ray --ray-address auto
 python -m sb3_multicritic.experiments report --root results/quick --out docs/results
 """
@@ -14,7 +15,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from sb3_multicritic.common.cli import add_debug_flag, run_command
+from sb3_multicritic.common.cli import add_debug_flag, parse_key_values, run_command
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
 from sb3_multicritic.experiments.grid import PROFILES, grid, run_grid
 from sb3_multicritic.experiments.report import write_report
@@ -39,6 +40,14 @@ def main(argv: list[str] | None = None) -> None:
         "--conf-file",
         type=Path,
         help="hyperparameter file of the runs (default: the profile's, the shipped zoo_configs/mcppo_from_scratch.yml)",
+    )
+    run.add_argument(
+        "-params",
+        "--hyperparams",
+        nargs="+",
+        default=[],
+        metavar="KEY:VALUE",
+        help="override keys of the hyperparameter file's entry, values read as YAML (e.g. ratio:per_dim n_epochs:5)",
     )
     run.add_argument("--backend", choices=["local", "ray"], default="local")
     run.add_argument("--workers", type=int, help="parallel runs (default: the number of cores)")
@@ -70,7 +79,9 @@ def main(argv: list[str] | None = None) -> None:
         settings[key] = getattr(args, key)
     if args.conf_file is not None:
         settings["config"] = args.conf_file
-    specs = grid(**settings, from_scratch=args.from_scratch)
+    hyperparams = parse_key_values(args.hyperparams, "--hyperparams")
+    specs = grid(**settings, from_scratch=args.from_scratch, overrides=hyperparams)
+    overrides += [f"{key}={value!r}" for key, value in hyperparams.items()]
     origin = f"{args.profile} profile" + (f", overriding {', '.join(overrides)}" if overrides else "")
     console.print(f"{len(specs)} runs of {settings['timesteps']:,} steps ({origin}) in {args.root}, {args.backend} backend")
     try:

@@ -71,6 +71,7 @@ def grid(
     env_kwargs: dict[str, Any] | None = None,
     from_scratch: bool = False,
     config: str | Path | None = None,
+    overrides: dict[str, Any] | None = None,
 ) -> list[RunSpec]:
     """
     Every (n, critic, seed) run, seeds first so that an interrupted grid has comparable cells done.
@@ -81,11 +82,20 @@ def grid(
     :param from_scratch: drop the ``callback`` key (the navigation entry's warm start by behavior cloning)
     :param config: the hyperparameter file of the defaults (e.g. ``zoo_configs/mcppo_from_scratch.yml``), or the
         name of a shipped one (``"mcppo_from_scratch"``)
+    :param overrides: keys that replace the entry's (rl_zoo3's ``--hyperparams``, e.g. ``{"ratio": "per_dim"}``;
+        ``env_kwargs`` replaces the entry's whole), checked as the file's are; not the grid's own axes
+    :raises ValueError: for an override of ``critic`` or ``n_timesteps`` (the grid's ``critics``, ``timesteps``)
     """
-    hyperparams = zoo_hyperparams(env_id, config) if hyperparams is None else hyperparams
+    axes = sorted(set(overrides or {}) & {"critic", "n_timesteps", "policy"})
+    if axes:
+        raise ValueError(
+            f"the grid sets {', '.join(axes)} itself (critic: its critics; n_timesteps: its timesteps; policy: "
+            "MlpPolicy), so an override cannot: use --critics or --timesteps"
+        )
+    hyperparams = zoo_hyperparams(env_id, config, overrides) if hyperparams is None else hyperparams
     if from_scratch:
         hyperparams = {key: value for key, value in hyperparams.items() if key != "callback"}
-    env_kwargs = zoo_env_kwargs(env_id, config) if env_kwargs is None else env_kwargs
+    env_kwargs = zoo_env_kwargs(env_id, config, overrides) if env_kwargs is None else env_kwargs
     return [
         RunSpec(env_id, n, critic, seed, int(timesteps), hyperparams, eval_episodes, env_kwargs)
         for seed in range(seeds)

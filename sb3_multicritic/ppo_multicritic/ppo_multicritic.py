@@ -95,7 +95,8 @@ class MultiCriticPPO(PPO):
         with one value output per component) or ``"multi"`` (one critic network per component)
     :param ratio: granularity of the probability ratio: ``"joint"`` (SB3's, advantage summed over components),
         ``"per_agent"`` (product over each agent's dimensions) or ``"per_dim"`` (one ratio per action dimension,
-        the paper's surrogate). Default: ``"joint"`` for single, ``"per_dim"`` otherwise.
+        the paper's surrogate). Default: ``"joint"`` for single, ``"per_dim"`` otherwise; a single critic with
+        ``"per_agent"`` or ``"per_dim"`` puts its one advantage in every unit.
     :param action_groups: number of action dimensions of each component, in order; by default the env's
         ``action_groups`` attribute when it has one, else an equal split
     :param n_critics: number of reward components; inferred from the env's ``reward_space`` or from the
@@ -374,6 +375,12 @@ class MultiCriticPPO(PPO):
             if self.normalize_advantage and len(joint) > 1:
                 joint = (joint - joint.mean()) / (joint.std() + 1e-8)
             return joint.unsqueeze(1), None
+        if advantages.shape[1] == 1 < self.n_critics:  # one value of the summed reward: its advantage in every unit
+            if self.normalize_advantage and len(advantages) > 1:
+                advantages = _normalize_columns(advantages, None)
+            if self.ratio == "per_agent":
+                return advantages.expand(-1, self.n_critics), alive
+            return advantages.expand(-1, self._n_dims), self._dim_mask(alive)
         if self.normalize_advantage and len(advantages) > 1:
             advantages = _normalize_columns(advantages, alive)
         if self.ratio == "per_agent":

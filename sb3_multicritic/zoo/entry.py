@@ -45,11 +45,14 @@ def shipped_config(config: str | Path | None) -> str | Path | None:
     return config
 
 
-def read_entry(env_id: str, config: str | Path | None = None) -> tuple[Path | None, dict[str, Any]]:
+def read_entry(
+    env_id: str, config: str | Path | None = None, overrides: dict[str, Any] | None = None
+) -> tuple[Path | None, dict[str, Any]]:
     """
     The hyperparameter file (``config``, default the shipped ``zoo_configs/mcppo.yml``; None if missing) and the env's
     entry in it (empty if none), the file checked as the zoo launcher checks it (:func:`sb3_multicritic.zoo.validate_config`).
 
+    :param overrides: keys that replace the entry's (rl_zoo3's ``--hyperparams``), checked as the file's are
     :raises FileNotFoundError: when ``config`` is given and is no file
     """
     from sb3_multicritic.zoo import default_config
@@ -58,7 +61,11 @@ def read_entry(env_id: str, config: str | Path | None = None) -> tuple[Path | No
     if config is not None and not Path(config).is_file():
         raise FileNotFoundError(f"No hyperparameter file at {config}")
     path = Path(config) if config is not None else default_config("mcppo")
-    return path, validate_config(path, "mcppo").get(env_id) or {} if path else {}
+    entry = validate_config(path, "mcppo").get(env_id) or {} if path else {}
+    if overrides:
+        entry = {**entry, **overrides}
+        validate_entry(f"{path or 'no hyperparameter file'} with the overrides {sorted(overrides)}", env_id, entry, "mcppo")
+    return path, entry
 
 
 def _expression(value: str) -> Any:
@@ -68,18 +75,19 @@ def _expression(value: str) -> Any:
     return eval(value, {"__builtins__": {}}, {"dict": dict, "nn": th.nn})
 
 
-def zoo_hyperparams(env_id: str, config: str | Path | None = None) -> dict[str, Any]:
+def zoo_hyperparams(env_id: str, config: str | Path | None = None, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """
     The algorithm's arguments and the setup's keys (:data:`SETUP_KEYS`) of the env's entry in ``config`` (default:
     the shipped ``zoo_configs/mcppo.yml``; empty if none). As in rl_zoo3, a ``policy_kwargs``, ``normalize`` or
     ``monitor_kwargs`` string is evaluated as a Python expression and ``"lin_<value>"`` for ``learning_rate``,
     ``clip_range`` or ``clip_range_vf`` decays linearly from value to 0.
 
+    :param overrides: keys that replace the entry's (see :func:`read_entry`)
     :raises ValueError: naming the file, the env and the key, for a key only the launcher applies or a bad schedule
     """
     from stable_baselines3.common.utils import LinearSchedule
 
-    path, entry = read_entry(env_id, config)
+    path, entry = read_entry(env_id, config, overrides)
     refused = sorted(set(entry) & set(LAUNCHER_ONLY_KEYS))
     if refused:
         raise ValueError(
@@ -100,9 +108,9 @@ def zoo_hyperparams(env_id: str, config: str | Path | None = None) -> dict[str, 
     return hyperparams
 
 
-def zoo_env_kwargs(env_id: str, config: str | Path | None = None) -> dict[str, Any]:
+def zoo_env_kwargs(env_id: str, config: str | Path | None = None, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """The ``env_kwargs`` of the env's entry in ``config`` (default: the shipped ``zoo_configs/mcppo.yml``)."""
-    return dict(read_entry(env_id, config)[1].get("env_kwargs") or {})
+    return dict(read_entry(env_id, config, overrides)[1].get("env_kwargs") or {})
 
 
 def pop_callbacks(hyperparams: dict[str, Any]) -> list["BaseCallback"]:
@@ -212,7 +220,6 @@ def validate_config(path: str | Path, algo: str) -> dict[str, dict[str, Any]]:
     """
     import gymnasium as gym
     import yaml
-    from rl_zoo3 import utils
 
     from sb3_multicritic.zoo import register
 
@@ -223,31 +230,43 @@ def validate_config(path: str | Path, algo: str) -> dict[str, dict[str, Any]]:
     entries = yaml.safe_load(path.read_text()) or {}
     if not isinstance(entries, dict):
         raise ValueError(f"{path}: expected a mapping from env ids to hyperparameters, got {type(entries).__name__}")
-    parameters = inspect.signature(utils.ALGOS[algo].__init__).parameters
     for env_id, entry in entries.items():
         if env_id not in gym.registry and ":" not in env_id:
             raise ValueError(f"{path}: env id {env_id!r} is not registered (known ids include {sorted(gym.registry)[:5]} ...)")
-        for key, value in (entry or {}).items():
-            if key not in parameters and key not in ZOO_KEYS:
-                raise ValueError(
-                    f"{path}: {env_id}: unknown key {key!r}; expected an argument of {utils.ALGOS[algo].__name__} "
-                    f"or one of rl_zoo3's keys {sorted(ZOO_KEYS)}"
-                )
-            default = parameters[key].default if key in parameters else None
-            expected = _expected_type(default)
-            if key not in ZOO_KEYS and expected is not None and not _matches(value, expected):
-                raise ValueError(
-                    f"{path}: {env_id}: {key}={value!r} has type {type(value).__name__}, expected {expected.__name__}"
-                )
-        _check_callbacks(path, env_id, (entry or {}).get("callback"))
-        _check_info_keys(path, env_id, entry or {})
-        for key, allowed in (("critic", CRITIC_MODES), ("ratio", RATIO_MODES)):
-            if key in (entry or {}) and key in parameters and entry[key] not in allowed:
-                raise ValueError(f"{path}: {env_id}: {key}={entry[key]!r}, expected one of {allowed}")
+        validate_entry(path, env_id, entry or {}, algo)
     return entries
 
 
-def _check_info_keys(path: Path, env_id: str, entry: dict[str, Any]) -> None:
+def validate_entry(where: str | Path, env_id: str, entry: dict[str, Any], algo: str) -> None:
+    """
+    Check one entry (see :func:`validate_config`).
+
+    :param where: what the entry is, for the errors (its file)
+    :raises ValueError: naming ``where``, the env id, the key and what is expected
+    """
+    from rl_zoo3 import utils
+
+    parameters = inspect.signature(utils.ALGOS[algo].__init__).parameters
+    for key, value in entry.items():
+        if key not in parameters and key not in ZOO_KEYS:
+            raise ValueError(
+                f"{where}: {env_id}: unknown key {key!r}; expected an argument of {utils.ALGOS[algo].__name__} "
+                f"or one of rl_zoo3's keys {sorted(ZOO_KEYS)}"
+            )
+        default = parameters[key].default if key in parameters else None
+        expected = _expected_type(default)
+        if key not in ZOO_KEYS and expected is not None and not _matches(value, expected):
+            raise ValueError(
+                f"{where}: {env_id}: {key}={value!r} has type {type(value).__name__}, expected {expected.__name__}"
+            )
+    _check_callbacks(where, env_id, entry.get("callback"))
+    _check_info_keys(where, env_id, entry)
+    for key, allowed in (("critic", CRITIC_MODES), ("ratio", RATIO_MODES)):
+        if key in entry and key in parameters and entry[key] not in allowed:
+            raise ValueError(f"{where}: {env_id}: {key}={entry[key]!r}, expected one of {allowed}")
+
+
+def _check_info_keys(path: str | Path, env_id: str, entry: dict[str, Any]) -> None:
     """``info_keys``, where given, a list of info keys of an entry on the batched env."""
     if "info_keys" not in entry:
         return
@@ -261,7 +280,7 @@ def _check_info_keys(path: Path, env_id: str, entry: dict[str, Any]) -> None:
         )
 
 
-def _check_callbacks(path: Path, env_id: str, callbacks: Any) -> None:
+def _check_callbacks(path: str | Path, env_id: str, callbacks: Any) -> None:
     """Every ``callback`` of an entry an importable class, called with arguments it takes (as rl_zoo3 will)."""
     import importlib
 
