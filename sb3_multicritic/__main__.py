@@ -88,6 +88,7 @@ def main(argv: list[str] | None = None) -> None:
     kept = _complete_model(output, settings, force=args.force, error=parser.error)
     if kept is not None:
         console.print(f"{output / 'model.zip'} is complete for these settings: kept (--force retrains)")
+        discard_checkpoint(output)  # left by a run killed after its model.json, before it discarded its checkpoint
         model = kept
     else:
         model = _train(output, settings, hyperparams, callbacks, env_kwargs, setup, console, restart=args.force)

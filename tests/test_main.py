@@ -1,6 +1,7 @@
 """The README's first command: ``python -m sb3_multicritic`` trains, saves, and replays to a GIF and a plot."""
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -120,10 +121,15 @@ def _run_main(output, kill_when=None):
 
 
 @pytest.fixture(scope="module")
-def uninterrupted(tmp_path_factory):
+def uninterrupted_output(tmp_path_factory):
     output = tmp_path_factory.mktemp("uninterrupted")
     _run_main(output)
-    return MultiCriticPPO.load(output / "model.zip")
+    return output
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(uninterrupted_output):
+    return MultiCriticPPO.load(uninterrupted_output / "model.zip")
 
 
 PHASES = {
@@ -149,3 +155,14 @@ def test_a_run_killed_in_any_phase_ends_as_an_uninterrupted_one_when_run_again(t
     for name in ("model.json", "replay.gif", "trajectories.png", "learning_curve.png"):
         assert (tmp_path / name).stat().st_size > 0, name
     assert not (tmp_path / "checkpoint.zip").exists() and not list(tmp_path.glob(".*.tmp*"))
+
+
+def test_a_rerun_keeps_a_complete_model_and_discards_the_checkpoint_left_beside_it(tmp_path, uninterrupted_output):
+    """A run killed after writing ``model.json``, before discarding its checkpoint: the rerun keeps the model only."""
+    output = tmp_path / "run"
+    shutil.copytree(uninterrupted_output, output)
+    shutil.copy(output / "model.zip", output / "checkpoint.zip")
+    trained = (output / "model.zip").stat().st_mtime_ns
+    _run_main(output)
+    assert (output / "model.zip").stat().st_mtime_ns == trained  # kept, not trained again
+    assert not (output / "checkpoint.zip").exists()
