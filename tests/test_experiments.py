@@ -103,6 +103,12 @@ def test_a_killed_grid_run_again_finishes_only_what_was_missing(tmp_path, monkey
     assert len(list((interrupted / "logs").glob("attempt_*"))) == 2
     assert [r["status"] for r in run_grid(specs, tmp_path, workers=1)] == ["skipped"] * 4
 
+    # killed after writing metrics.json, before discarding the checkpoint: the rerun keeps the run, drops the checkpoint
+    stale = tmp_path / specs[0].name / "checkpoint.zip"
+    stale.write_bytes((stale.parent / "model.zip").read_bytes())
+    assert [r["status"] for r in run_grid(specs, tmp_path, workers=1)] == ["skipped"] * 4
+    assert not stale.exists() and (stale.parent / "model.zip").exists()
+
 
 def test_a_grid_from_committed_result_files_runs_only_the_missing_cells(tmp_path):
     """Results from another machine (config.json, metrics.json and progress.csv only): only what is missing runs."""

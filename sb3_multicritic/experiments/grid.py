@@ -162,7 +162,7 @@ def run_one(spec: RunSpec, root: str | Path) -> dict[str, Any]:
     :return: ``{"name", "status": "skipped" | "done" | "resumed" | "failed" | "busy", ...}``
     """
     folder = Path(root) / spec.name
-    if _complete(folder, spec):
+    if _complete(folder, spec) and not (folder / "checkpoint.zip").exists():
         return dict(name=spec.name, status="skipped")
     folder.mkdir(parents=True, exist_ok=True)
     lock = RunLock(folder)
@@ -177,6 +177,7 @@ def run_one(spec: RunSpec, root: str | Path) -> dict[str, Any]:
 
         remove_temporary_files(folder)  # of a killed process: nobody else writes here while we hold the lock
         if _complete(folder, spec):  # completed by the lock's previous holder
+            discard_checkpoint(folder)  # left if it was killed between metrics.json and discarding it
             return dict(name=spec.name, status="skipped")
         if (folder / "metrics.json").exists():  # complete at a smaller budget: its final model goes on
             for source in (folder / "model.zip", vecnormalize_path(folder / "model.zip")):
