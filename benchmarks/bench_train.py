@@ -41,8 +41,8 @@ from stable_baselines3.common.logger import configure
 import quad_envs  # noqa: F401  (registers the ids)
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
 from sb3_multicritic.common.callbacks import InfoRatesCallback
-from sb3_multicritic.common.runtime import configure_cpu_training
 from sb3_multicritic.common.vec_env import make_vec_env_from_id
+from sb3_multicritic.tools.runtime import configure_cpu_training
 
 ALGOS = {
     "PPO (SB3)": (PPO, {}),

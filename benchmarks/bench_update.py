@@ -36,8 +36,8 @@ from torch.profiler import ProfilerActivity, profile
 
 import quad_envs  # noqa: F401  (registers the ids)
 from sb3_multicritic import MultiCriticPPO
-from sb3_multicritic.common.runtime import configure_cpu_training
 from sb3_multicritic.common.vec_env import make_vec_env_from_id
+from sb3_multicritic.tools.runtime import configure_cpu_training
 
 #: The profiler's op names in each share of the update's time.
 OP_GROUPS = {

@@ -21,8 +21,7 @@ from sb3_multicritic.common.policies import (
 )
 from sb3_multicritic.common.wrappers import VectorRewardWrapper
 from sb3_multicritic.ppo_multicritic import MultiCriticPPO
-
-__version__ = "0.1.0"
+from sb3_multicritic.version import __version__ as __version__
 
 if "sb3_multicritic/MultiAgentGoal-v0" not in gym.registry:
     gym.register("sb3_multicritic/MultiAgentGoal-v0", entry_point="sb3_multicritic.common.envs:MultiAgentGoalEnv")

@@ -1,12 +1,12 @@
 """``python -m sb3_multicritic``: train MultiCriticPPO on a 4-drone navigation fleet with the shipped
 ``zoo_configs/mcppo.yml`` entry (its warm start by behavior cloning the scripted fleet, then PPO for a short
 budget), save the zip, plot the learning curve, replay one episode to a GIF and a trajectory plot, print a
-summary. Run again after an interruption, it resumes from its checkpoint; run again after it trained, it keeps
+summary; ``provenance.json`` beside the zip records what it trained with (resolved arguments, precision, versions,
+CPU, commit). Run again after an interruption, it resumes from its checkpoint; run again after it trained, it keeps
 the model (``--force`` retrains) and writes what is missing."""
 
 import argparse
 import json
-import os
 import shutil
 from pathlib import Path
 
@@ -27,14 +27,15 @@ from sb3_multicritic.common.checkpoints import (
     remove_temporary_files,
     save_atomically,
     train_with_checkpoints,
+    write_json_atomically,
 )
-from sb3_multicritic.common.cli import add_debug_flag, run_command
-from sb3_multicritic.common.evaluation import vec_normalize_beside
-from sb3_multicritic.common.runtime import configure_cpu_training
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
-from sb3_multicritic.experiments.report import progress_rows
 from sb3_multicritic.plots import plot_learning_curves_from_logs
 from sb3_multicritic.replay import replay
+from sb3_multicritic.tools.cli import add_debug_flag, run_command
+from sb3_multicritic.tools.provenance import provenance
+from sb3_multicritic.tools.run_folders import progress_rows, vec_normalize_beside
+from sb3_multicritic.tools.runtime import configure_cpu_training
 from sb3_multicritic.zoo.entry import TrainingSetup, training_setup, zoo_env_kwargs, zoo_hyperparams
 
 ENV_ID = "quad_envs/MultiQuadNav-v0"
@@ -179,9 +180,8 @@ def _train(
     finally:
         env.close()
     save_atomically(model, output / "model.zip")
-    temporary = output / f".model.json.{os.getpid()}.tmp"
-    temporary.write_text(json.dumps(settings, indent=2))
-    os.replace(temporary, output / "model.json")  # written last: the model is complete
+    write_json_atomically(output / "provenance.json", provenance(model))  # what it trained with
+    write_json_atomically(output / "model.json", settings)  # written last: the model is complete
     discard_checkpoint(output)
     return model
 

@@ -16,16 +16,10 @@ from pathlib import Path
 
 import gymnasium as gym
 
-from sb3_multicritic.common.cli import add_debug_flag, parse_key_values, run_command
-from sb3_multicritic.common.evaluation import (
-    env_of,
-    evaluate,
-    evaluate_vector,
-    load_model,
-    require_matching_spaces,
-    vec_normalize_beside,
-)
+from sb3_multicritic.common.evaluation import evaluate, evaluate_vector
 from sb3_multicritic.common.vec_env import make_batched_env, make_env
+from sb3_multicritic.tools.cli import add_debug_flag, parse_key_values, run_command
+from sb3_multicritic.tools.run_folders import env_of, load_model, require_matching_spaces, vec_normalize_beside
 
 __all__ = ["evaluate", "main"]
 

@@ -12,19 +12,30 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_multicritic.common.cli import add_debug_flag, run_command
+from sb3_multicritic.tools.cli import add_debug_flag, run_command
 
 STEP_KEY = "time/total_timesteps"
 
 
 def save_figure(fig, path: str | Path) -> Path:
-    """Lay out, write (creating the folder) and close a matplotlib figure; returns the path."""
+    """Lay out, write (creating the folder) and close a matplotlib figure; returns the path. A PNG is written with a
+    palette of 256 colours (about half the bytes of matplotlib's RGBA for these line plots, which committed reports
+    keep many of)."""
+    import io
+
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
+    if path.suffix.lower() == ".png":
+        from PIL import Image
+
+        buffer = io.BytesIO()
+        fig.savefig(buffer, dpi=100, format="png")
+        Image.open(buffer).convert("RGB").quantize(256).save(path, format="PNG", optimize=True)
+    else:
+        fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 

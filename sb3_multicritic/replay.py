@@ -12,15 +12,10 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_multicritic.common.cli import add_debug_flag, parse_key_values, run_command
-from sb3_multicritic.common.evaluation import (
-    env_of,
-    evaluate,
-    load_model,
-    require_matching_spaces,
-    vec_normalize_beside,
-)
+from sb3_multicritic.common.evaluation import evaluate
 from sb3_multicritic.common.vec_env import make_env
+from sb3_multicritic.tools.cli import add_debug_flag, parse_key_values, run_command
+from sb3_multicritic.tools.run_folders import env_of, load_model, require_matching_spaces, vec_normalize_beside
 
 
 def replay(

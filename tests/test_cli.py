@@ -3,10 +3,10 @@
 import pytest
 
 from sb3_multicritic.__main__ import main as train_main
-from sb3_multicritic.common.cli import run_command
 from sb3_multicritic.evaluation import main as evaluation_main
 from sb3_multicritic.experiments.__main__ import main as experiments_main
 from sb3_multicritic.replay import main as replay_main
+from sb3_multicritic.tools.cli import run_command
 from sb3_multicritic.zoo.__main__ import main as zoo_main
 
 NAV = "quad_envs/MultiQuadNav-v0"

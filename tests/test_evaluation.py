@@ -7,8 +7,10 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from quad_envs import MultiQuadNavEnv
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO, similarity
-from sb3_multicritic.common.evaluation import evaluate, evaluate_vector, saved_env
+from sb3_multicritic.common.evaluation import evaluate, evaluate_vector
 from sb3_multicritic.evaluation import main
+from sb3_multicritic.tools.run_folders import saved_env
+from sb3_multicritic.zoo.entry import zoo_env_kwargs
 
 
 def test_metrics_are_those_of_the_episodes():
@@ -147,7 +149,7 @@ def test_a_saved_env_is_evaluated_with_its_training_only_arguments_at_their_task
     import json
 
     import quad_envs  # noqa: F401
-    from sb3_multicritic.common.evaluation import env_of
+    from sb3_multicritic.tools.run_folders import env_of
 
     trained = dict(
         observe_neighbors=3, collision_mode="remove", swap_probability=0.8, collision_margin=0.06, proximity_penalty=2.0
@@ -178,7 +180,7 @@ def test_an_rl_zoo3_log_folder_gives_the_env_and_its_arguments(tmp_path, capsys)
             "--eval-freq",
             "-1",
         ]
-        + ["--env-kwargs", "n_drones:2", "episode_seconds:1.0"]  # rl_zoo3: these replace the entry's env_kwargs
+        + ["--env-kwargs", "n_drones:2", "episode_seconds:1.0"]  # merged into the entry's env_kwargs
         + ["-params", "n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1", "callback:[]"]
     )
     (model,) = tmp_path.glob("mcppo/*/*.zip")
@@ -186,7 +188,9 @@ def test_an_rl_zoo3_log_folder_gives_the_env_and_its_arguments(tmp_path, capsys)
     main([str(model), "--episodes", "1"])
     assert "at_target_rate" in capsys.readouterr().out
     env_id, env_kwargs = saved_env(model)
-    assert env_id == "quad_envs/MultiQuadNav-v0" and env_kwargs == dict(n_drones=2, episode_seconds=1.0)
+    entry = zoo_env_kwargs("quad_envs/MultiQuadNav-v0")
+    assert entry and "episode_seconds" not in entry  # the merge is seen: the entry's keys and the command line's
+    assert env_id == "quad_envs/MultiQuadNav-v0" and env_kwargs == {**entry, "n_drones": 2, "episode_seconds": 1.0}
 
 
 def test_saved_vec_normalize_statistics_normalize_the_observations(tmp_path, capsys):
@@ -194,7 +198,7 @@ def test_saved_vec_normalize_statistics_normalize_the_observations(tmp_path, cap
     from stable_baselines3.common.vec_env import VecNormalize
 
     from sb3_multicritic.common.checkpoints import save_atomically
-    from sb3_multicritic.common.evaluation import load_model, vec_normalize_beside
+    from sb3_multicritic.tools.run_folders import load_model, vec_normalize_beside
 
     train_env = VecNormalize(
         make_vec_env(MultiAgentGoalEnv, n_envs=2, seed=0, env_kwargs=dict(step_size=0.3)), norm_reward=False

@@ -1,5 +1,6 @@
 """The experiment grid: both backends, skipping and resuming, failures, and a report that matches the logs."""
 
+import csv
 import json
 
 import numpy as np
@@ -62,20 +63,93 @@ def test_tiny_grid_runs_and_its_report_has_every_row(tmp_path, backend):
     assert (tmp_path / "report" / "figures" / "quad_envs-MultiQuadNav-v0_n2_reward.png").exists()
 
 
+def _exact_mann_whitney_p(a, b):
+    """The two-sided exact Mann-Whitney p-value by enumerating every split of the pooled values (no ties)."""
+    import itertools
+
+    pooled, n = list(a) + list(b), len(a)
+    u = sum((x > y) + 0.5 * (x == y) for x in a for y in b)
+    extreme = abs(u - n * len(b) / 2)
+    splits = list(itertools.combinations(range(len(pooled)), n))
+    count = 0
+    for chosen in splits:
+        first = [pooled[i] for i in chosen]
+        second = [pooled[i] for i in range(len(pooled)) if i not in chosen]
+        count += abs(sum((x > y) for x in first for y in second) - n * len(b) / 2) >= extreme - 1e-12
+    return count / len(splits)
+
+
 def test_summary_numbers_equal_a_hand_computation(tmp_path):
+
     run_grid(tiny_grid(), tmp_path, workers=2)
     runs = collect(tmp_path)
-    summary = summarize(runs)
+    summary = summarize(runs, tmp_path)
     tables = markdown_tables(summary)
     for critic in ("single", "multi"):
-        values = np.array([run["aggregated_reward"] for run in runs if run["critic"] == critic])
-        similarities = np.array([by_hand_similarity(run["per_agent_return"]) for run in runs if run["critic"] == critic])
+        cell_runs = [run for run in runs if run["critic"] == critic]
+        values = np.array([run["aggregated_reward"] for run in cell_runs])
+        sd = np.sqrt(((values - values.mean()) ** 2).sum() / (len(values) - 1))  # the sample SD
+        similarities = np.array([by_hand_similarity(run["per_agent_return"]) for run in cell_runs])
+        per_episode = [np.mean([by_hand_similarity(e) for e in run["episode_returns"]]) for run in cell_runs]
         cell = summary[("quad_envs/MultiQuadNav-v0", 2, critic)]
         assert cell["aggregated_reward"]["mean"] == pytest.approx(values.mean())
-        assert cell["aggregated_reward"]["std"] == pytest.approx(values.std())
+        assert cell["aggregated_reward"]["sd"] == pytest.approx(sd)
         assert cell["aggregated_reward"]["min"] == pytest.approx(values.min())
         assert cell["similarity"]["mean"] == pytest.approx(similarities.mean())
-        assert f"| {values.mean():.4g} | {values.std():.4g} | {values.min():.4g} | {values.max():.4g} |" in tables
+        assert cell["similarity_per_episode"]["mean"] == pytest.approx(np.mean(per_episode))
+        assert f"| {values.mean():.4g} | {sd:.4g} | {values.min():.4g} | {values.max():.4g} |" in tables
+        # The paper's metric: the training-time aggregated reward over the last tenth of each run's steps.
+        last = []
+        for run in cell_runs:
+            rows = [
+                row
+                for row in csv.DictReader(
+                    (tmp_path / RunSpec(**_spec_fields(run)).name / "logs/attempt_0/progress.csv").open()
+                )
+                if row.get("rollout/aggregated_reward")
+            ]
+            end = float(rows[-1]["time/total_timesteps"])
+            tail = [float(r["rollout/aggregated_reward"]) for r in rows if float(r["time/total_timesteps"]) > 0.9 * end]
+            last.append(np.mean(tail))
+        assert cell["last_tenth"]["mean"] == pytest.approx(np.mean(last))
+        assert cell["precisions"] == {"float32": 2}
+
+
+def _spec_fields(run):
+    return {key: run[key] for key in ("env_id", "n_drones", "critic", "seed", "timesteps")}
+
+
+def test_the_ratio_interval_and_tests_equal_a_hand_computation():
+    from scipy import stats
+
+    from sb3_multicritic.experiments.report import bootstrap_ratio_interval, mann_whitney_p_value
+
+    multi, single = [980.0, 1031.0, 1073.0, 1002.0, 955.0], [65.0, 72.0, 50.0, 81.0, 58.0]
+    # The bootstrap as specified: default_rng(0) draws 10,000 resamples of multi's seeds, then 10,000 of single's.
+    rng = np.random.default_rng(0)
+    first = rng.integers(0, 5, (10_000, 5))
+    second = rng.integers(0, 5, (10_000, 5))
+    ratios = [np.mean(np.take(multi, i)) / np.mean(np.take(single, j)) for i, j in zip(first, second)]
+    low, high = np.percentile(ratios, [2.5, 97.5])
+    assert bootstrap_ratio_interval(multi, single) == pytest.approx((low, high), rel=1e-12)
+    assert low < np.mean(multi) / np.mean(single) < high
+    # Two samples that separate completely: the exact Mann-Whitney floor at 5 vs 5 is 2 / 252.
+    assert mann_whitney_p_value(multi, single) == pytest.approx(_exact_mann_whitney_p(multi, single)) == pytest.approx(2 / 252)
+    overlapping = [60.0, 90.0, 55.0, 100.0, 62.0]
+    assert mann_whitney_p_value(overlapping, single) == pytest.approx(_exact_mann_whitney_p(overlapping, single))
+    assert stats.ttest_ind(multi, single, equal_var=False).pvalue < 2 / 252  # Welch overstates what 5 seeds show
+
+
+def test_the_report_refuses_to_pool_precisions_unless_told(tmp_path):
+    run_grid(tiny_grid(), tmp_path, workers=2)
+    second = sorted(tmp_path.glob("**/single/seed1/metrics.json"))[0]
+    record = json.loads(second.read_text())
+    record["precision"] = "bfloat16"
+    second.write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"1 cell\(s\) mix runs of different precision .*n = 2 single .*--pool-precisions"):
+        write_report(tmp_path, tmp_path / "report")
+    report = write_report(tmp_path, tmp_path / "report", pool_precisions=True).read_text()
+    assert "**Precision pooled**" in report and "| bfloat16 1, float32 1 |" in report
 
 
 def test_a_killed_grid_run_again_finishes_only_what_was_missing(tmp_path, monkeypatch):
@@ -252,7 +326,7 @@ def test_the_env_arguments_and_callbacks_of_a_grid_reach_its_runs_and_its_report
 
 
 def test_zoo_entry_env_kwargs_and_policy_kwargs_expression(tmp_path, monkeypatch):
-    import sb3_multicritic.zoo
+    import sb3_multicritic.zoo.entry
     from sb3_multicritic.common.callbacks import BehaviorCloningCallback
     from sb3_multicritic.zoo.entry import pop_callbacks, zoo_env_kwargs, zoo_hyperparams
 
@@ -265,7 +339,7 @@ def test_zoo_entry_env_kwargs_and_policy_kwargs_expression(tmp_path, monkeypatch
         "  callback:\n    - sb3_multicritic.common.callbacks.BehaviorCloningCallback:\n        expert_steps: 64\n"
         "quad_envs/Arm-v0:\n  clip_range: exp_0.2\n"
     )
-    monkeypatch.setattr(sb3_multicritic.zoo, "default_config", lambda algo: config)
+    monkeypatch.setattr(sb3_multicritic.zoo.entry, "default_config", lambda algo: config)
     hyperparams = zoo_hyperparams("quad_envs/MultiQuadNav-v0")
     schedule = hyperparams.pop("learning_rate")
     assert [schedule(progress_remaining) for progress_remaining in (1.0, 0.25, 0.0)] == pytest.approx([1e-3, 2.5e-4, 0.0])
@@ -291,20 +365,25 @@ def test_bad_backend(tmp_path):
 
 def _cell(values):
     values = np.asarray(values, dtype=float)
-    stats = dict(mean=values.mean(), std=values.std(), min=values.min(), max=values.max(), values=values.tolist())
+    sd = values.std(ddof=1) if len(values) > 1 else np.nan
+    stats = dict(mean=values.mean(), sd=sd, min=values.min(), max=values.max(), values=values.tolist())
     return dict(
         aggregated_reward=stats,
+        last_tenth=stats,
         similarity=stats,
+        similarity_per_episode=stats,
         seeds=len(values),
         iterations=5,
         success_rate=0.5,
         collision_rate=0.1,
         at_target_rate=0.6,
+        precisions={"float32": len(values)},
+        machines={"cpu": len(values)},
     )
 
 
-def test_multi_and_hybrid_vs_single_rows_difference_ratio_and_welch_test():
-    from scipy import stats
+def test_every_arm_against_single_and_multi_rows_difference_ratio_interval_and_tests():
+    from sb3_multicritic.experiments.report import bootstrap_ratio_interval, mann_whitney_p_value, welch_p_value
 
     summary = {
         ("E", 2, "multi"): _cell([12.0, 14.0, 16.0]),
@@ -314,22 +393,23 @@ def test_multi_and_hybrid_vs_single_rows_difference_ratio_and_welch_test():
         ("E", 4, "single"): _cell([-2.0, -4.0]),
     }
     tables = markdown_tables(summary)
-    multi = tables.split("### Multi vs single (Welch")[1].split("###")[0]
-    hybrid = tables.split("### Hybrid vs single (Welch")[1]
-    p_value = stats.ttest_ind([12.0, 14.0, 16.0], [9.0, 10.0, 11.0], equal_var=False).pvalue
-    assert f"| E | 2 | 14 | 10 | 4 | 1.40 | {p_value:.3g} |" in multi
-    assert "| E | 4 | 4 | -3 | 7 | n/a |" in multi  # no ratio of a negative mean
-    p_value = stats.ttest_ind([10.0, 11.0, 15.0], [9.0, 10.0, 11.0], equal_var=False).pvalue
-    assert hybrid.count("| E |") == 1 and f"| E | 2 | 12 | 10 | 2 | 1.20 | {p_value:.3g} |" in hybrid
+    multi = tables.split("### multi / single")[1].split("###")[0]
+    hybrid = tables.split("### hybrid / single")[1].split("###")[0]
+    low, high = bootstrap_ratio_interval([12.0, 14.0, 16.0], [9.0, 10.0, 11.0])
+    welch = welch_p_value([12.0, 14.0, 16.0], [9.0, 10.0, 11.0])
+    u = mann_whitney_p_value([12.0, 14.0, 16.0], [9.0, 10.0, 11.0])
+    assert f"| E | 2 | 14 | 10 | 4 | 1.40 | {low:.2f} to {high:.2f} | {welch:.3g} | {u:.3g} |" in multi
+    assert "| E | 4 | 4 | -3 | 7 | n/a | n/a |" in multi  # no ratio of a negative mean
+    assert hybrid.count("| E |") == 1 and "| E | 2 | 12 | 10 | 2 | 1.20 |" in hybrid
+    assert "### multi / hybrid" in tables and "### shared / single" not in tables  # only arms that ran
     one_seed = markdown_tables({("E", 5, "multi"): _cell([8.0]), ("E", 5, "single"): _cell([4.0, 6.0])})
-    assert "| E | 5 | 8 | 5 | 3 | 1.60 | n/a (one seed) |" in one_seed  # no test of a single value
+    assert "| E | 5 | 8 | 5 | 3 | 1.60 |" in one_seed and "| n/a (one seed) |" in one_seed  # no test of a single value
     navigation = {
         ("quad_envs/MultiQuadNav-v0", 4, critic): _cell(values)
         for critic, values in (("multi", [3.0, 5.0]), ("single", [1.0, 3.0]))
     }
-    p_value = stats.ttest_ind([3.0, 5.0], [1.0, 3.0], equal_var=False).pvalue
-    row = markdown_tables(navigation).split("### Multi vs single")[1].splitlines()[4]
-    assert row == f"| quad_envs/MultiQuadNav-v0 | 4 | 4 | 2 | 2 | 2.00 | {p_value:.3g} | 1.22 |"  # beside the paper's
+    row = markdown_tables(navigation).split("### multi / single")[1].splitlines()[4]
+    assert row.startswith("| quad_envs/MultiQuadNav-v0 | 4 | 4 | 2 | 2 | 2.00 |") and row.endswith(" 1.22 |")  # the paper's
 
 
 @pytest.mark.parametrize(
@@ -356,7 +436,7 @@ def _shipped_entry_with(tmp_path, monkeypatch, **keys):
     command read."""
     import yaml
 
-    import sb3_multicritic.zoo
+    import sb3_multicritic.zoo.entry
 
     entries = yaml.safe_load(sb3_multicritic.zoo.default_config("mcppo").read_text())
     entry = entries["quad_envs/MultiQuadNav-v0"]
@@ -365,13 +445,14 @@ def _shipped_entry_with(tmp_path, monkeypatch, **keys):
         del entry[key]
     config = tmp_path / "mcppo.yml"
     config.write_text(yaml.safe_dump(entries))
-    monkeypatch.setattr(sb3_multicritic.zoo, "default_config", lambda algo: config)
+    monkeypatch.setattr(sb3_multicritic.zoo.entry, "default_config", lambda algo: config)
 
 
 def test_a_normalize_entry_trains_and_is_evaluated_with_vec_normalize(tmp_path, monkeypatch):
     from sb3_multicritic import MultiCriticPPO
-    from sb3_multicritic.common.evaluation import evaluate, vec_normalize_beside
+    from sb3_multicritic.common.evaluation import evaluate
     from sb3_multicritic.common.vec_env import make_env
+    from sb3_multicritic.tools.run_folders import vec_normalize_beside
     from sb3_multicritic.zoo.entry import zoo_hyperparams
 
     _shipped_entry_with(tmp_path, monkeypatch, normalize="dict(norm_obs=True, norm_reward=False)")
@@ -473,13 +554,18 @@ def test_the_grid_checks_its_hyperparameter_file_as_the_launcher_does(tmp_path, 
 
 def test_a_grid_overrides_keys_of_its_entry_and_checks_them_as_the_file_s(tmp_path):
     from sb3_multicritic.experiments.__main__ import main
+    from sb3_multicritic.zoo.entry import zoo_env_kwargs
 
     env_id = "quad_envs/MultiQuadNav-v0"
     (spec,) = grid(env_id, [2], ["single"], 1, 100, config="mcppo_from_scratch", overrides={"ratio": "per_dim", "n_epochs": 3})
     assert spec.hyperparams["ratio"] == "per_dim" and spec.hyperparams["n_epochs"] == 3
     assert spec.hyperparams["bound_coef"] == 0.1 and spec.env_kwargs["swap_probability"] == 0.8  # the rest: the entry's
     (spec,) = grid(env_id, [2], ["single"], 1, 100, config="mcppo_from_scratch", overrides={"env_kwargs": {"wind": "gusts"}})
-    assert spec.env_kwargs == {"wind": "gusts"}
+    entry = zoo_env_kwargs(env_id, "mcppo_from_scratch")
+    assert "wind" not in entry and spec.env_kwargs == {**entry, "wind": "gusts"}  # merged into the entry's
+    neighbours = {"env_kwargs": {"observe_neighbors": 1}}
+    (spec,) = grid(env_id, [2], ["single"], 1, 100, config="mcppo_from_scratch", overrides=neighbours)
+    assert spec.env_kwargs == {**entry, "observe_neighbors": 1}  # a key given wins
     for overrides, match in [
         ({"ratoi": "per_dim"}, r"with the overrides \['ratoi'\]: quad_envs/MultiQuadNav-v0: unknown key 'ratoi'"),
         ({"ratio": "per_step"}, r"ratio='per_step', expected one of \('joint', 'per_agent', 'per_dim'\)"),
@@ -494,3 +580,26 @@ def test_a_grid_overrides_keys_of_its_entry_and_checks_them_as_the_file_s(tmp_pa
     with pytest.raises(ValueError, match="--hyperparams expects key:value pairs, got 'n_steps'"):
         main([*argv, "--hyperparams", "n_steps"])
     assert not (tmp_path / "grid").exists()
+
+
+def test_the_report_regenerates_the_same_tables_from_the_thinned_logs(tmp_path):
+    from sb3_multicritic.experiments.report import thin_logs
+    from sb3_multicritic.tools.run_folders import progress_rows
+
+    run_grid(tiny_grid(timesteps=2560), tmp_path / "runs", workers=2)  # 10 rollouts: the plateau table has its rows
+    root = tmp_path / "runs"
+    full = {run.relative_to(root): progress_rows(run) for run in root.glob("*/n2/*/seed*")}
+    before = write_report(tmp_path / "runs", tmp_path / "before").read_text()
+    assert "| quad_envs/MultiQuadNav-v0 | 2 | single |" in before.split("Learning curves")[1]
+    thinned = thin_logs(tmp_path / "runs", train_every=3)
+    assert len(thinned) == 4 and not list((tmp_path / "runs").glob("**/progress.csv"))
+    assert all(path.name == "progress.csv.gz" for path in thinned)
+    assert write_report(tmp_path / "runs", tmp_path / "after").read_text() == before
+    for name, rows in full.items():
+        lean = progress_rows(root / name)
+        assert len(rows) >= 10 and len(lean) == len(rows)
+        for index, (row, kept) in enumerate(zip(rows, lean)):
+            assert {k: v for k, v in row.items() if not k.startswith("train/")} == {
+                k: v for k, v in kept.items() if not k.startswith("train/")
+            }  # every row of the steps and rollout/* columns, as logged
+            assert (kept == row) if index % 3 == 0 or index == len(rows) - 1 else not any(k.startswith("train/") for k in kept)

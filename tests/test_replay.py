@@ -8,8 +8,8 @@ from stable_baselines3.common.env_util import make_vec_env
 
 from quad_envs import MultiQuadNavEnv
 from sb3_multicritic import MultiCriticPPO
-from sb3_multicritic.common.evaluation import load_model
 from sb3_multicritic.replay import main
+from sb3_multicritic.tools.run_folders import load_model
 
 
 @pytest.fixture(scope="module")

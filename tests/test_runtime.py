@@ -7,7 +7,7 @@ import pytest
 
 PROGRAM = """
 import resource, sys, torch as th
-from sb3_multicritic.common.runtime import keep_freed_memory
+from sb3_multicritic.tools.runtime import keep_freed_memory
 applied = keep_freed_memory() if sys.argv[1] == "keep" else None
 def minibatch():  # activations allocated, first touched, then freed: blocks of 64 MB, above glibc's dynamic
     blocks = [th.ones(1 << 24) for _ in range(3)]  # mmap threshold (at most 32 MB), so each is mapped anew by default

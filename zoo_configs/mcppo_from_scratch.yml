@@ -9,8 +9,9 @@
 # episodes at once): a shared actor over the drones' slots, collision_mode remove while training, the bound loss
 # (without it 15-20% of the action means leave [-1, 1] and the policy settles on straight flights), 80% of the
 # training episodes head-on (swap_probability), a collision margin while training (collision_margin: the drones learn
-# to pass 0.26 m apart, the task counts 0.2 m) and 10 epochs per rollout; the networks' hidden layers in bfloat16
-# (mixed_precision: 1.3x the training steps/s on a CPU with AMX; float32 where the CPU has no native bfloat16).
+# to pass 0.26 m apart, the task counts 0.2 m) and 10 epochs per rollout. It trains in float32 on any CPU, as every
+# published recipe does (mixed_precision=True in policy_kwargs is a user's opt-in, 1.3x the training steps/s on a CPU
+# with AMX; the local grid, docs/results/paper/, trained with it, and its runs record which precision each had).
 # Measured in float32 (one core, about 3,800 training steps/s as SB3's time/fps with two runs side by side, 6M steps
 # in about 27 min), drones at target / episodes with a collision at 6M steps over the 100 evaluation episodes: seed 0
 # 91.7% / 5%, seed 1 93.8% / 5%, seed 2 91.2% / 8%, seed 3 94.0% / 5% (the bar, 90% / 5%, met on three seeds of
@@ -26,7 +27,7 @@ quad_envs/MultiQuadNav-v0:
   vectorization_mode: vector_entry_point
   info_keys: [is_success]  # the per-env info dicts: SB3 reads is_success; the trainer and the rates read the arrays
   policy: 'MlpPolicy'
-  policy_kwargs: "dict(shared_actor=True, mixed_precision=True, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+  policy_kwargs: "dict(shared_actor=True, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
   env_kwargs:
     observe_neighbors: 3
     proximity_horizon: 0.6

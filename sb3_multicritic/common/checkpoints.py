@@ -39,6 +39,19 @@ def save_atomically(model: BaseAlgorithm, path: str | Path) -> Path:
     return path
 
 
+def write_json_atomically(path: str | Path, data: Any) -> Path:
+    """Write ``data`` as JSON to ``path`` through a temporary file beside it (values JSON lacks by their ``str``), so
+    that a process killed while writing leaves the previous file (or none) and a temporary file that
+    :func:`remove_temporary_files` removes."""
+    import json
+
+    path = Path(path)
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    temporary.write_text(json.dumps(data, indent=2, default=str))
+    os.replace(temporary, path)
+    return path
+
+
 def remove_temporary_files(folder: str | Path) -> list[Path]:
     """
     Remove the temporary files that processes killed in the middle of :func:`save_atomically` left in ``folder``;

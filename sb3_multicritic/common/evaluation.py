@@ -1,31 +1,18 @@
 """
 The one episode loop of our tools: :func:`evaluate` (SB3's ``evaluate_policy`` with per-component returns,
-similarity and rates of info keys), and reading what a training left beside its zip (the algorithm, the
-VecNormalize statistics, the env id and env arguments of an rl_zoo3 log folder or a grid run folder).
+similarity and rates of info keys), its batched form :func:`evaluate_vector`, and the evaluation settings of an env
+(:func:`evaluation_env_kwargs`). Reading what a training left on disk is :mod:`sb3_multicritic.tools.run_folders`.
 """
 
-import json
-import pickle
-import zipfile
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_multicritic.common.metrics import similarity
-
-#: MO-Gymnasium's info key of the reward vector (its ``LinearReward`` wrapper), read when ``reward_key`` is absent.
-MO_GYMNASIUM_KEY = "vector_reward"
-
-
-def reward_vector(reward: Any, info: dict[str, Any], reward_key: str = "reward_vector") -> np.ndarray:
-    """A step's reward vector: ``info[reward_key]``, else MO-Gymnasium's ``info["vector_reward"]``, else the reward."""
-    value = info.get(reward_key, info.get(MO_GYMNASIUM_KEY, reward))
-    return np.atleast_1d(np.asarray(value, dtype=np.float64)).ravel()
+from sb3_multicritic.common.wrappers import find_reward_vector, reward_vector_value
 
 
 def evaluate(
@@ -66,7 +53,9 @@ def evaluate(
         while not done:
             seen = obs if vec_normalize is None else vec_normalize.normalize_obs(obs)
             obs, reward, terminated, truncated, info = env.step(model.predict(seen, deterministic=deterministic)[0])
-            vector = reward_vector(reward, info, reward_key)
+            found = find_reward_vector(info, reward_key)
+            vector = np.atleast_1d(np.asarray(reward, dtype=np.float32)) if found is None else found
+            vector = vector.astype(np.float64)
             total = vector if total is None else total + vector
             collided |= bool(np.any(info.get("collided", False)))
             nearest = min(nearest, _closest_pair(info))
@@ -126,8 +115,9 @@ def evaluate_vector(
         obs, reward, terminated, truncated, info = env.step(model.predict(seen, deterministic=deterministic)[0])
         ended = np.asarray(terminated) | np.asarray(truncated)
         step = _last_step_info(info, ended)  # the ended envs' rows from their final info
-        vector = step.get(reward_key, step.get(MO_GYMNASIUM_KEY, np.asarray(reward)))
-        vector = np.asarray(vector, dtype=np.float64).reshape(n, -1) * running[:, None]
+        found = reward_vector_value(step, reward_key)
+        vector = np.asarray(reward if found is None else found, dtype=np.float32).astype(np.float64)
+        vector = vector.reshape(n, -1) * running[:, None]
         totals = vector if totals is None else totals + vector
         if "collided" in step:
             collided |= running & np.asarray(step["collided"]).reshape(n, -1).any(axis=1)
@@ -176,95 +166,6 @@ def _closest_pair(info: dict[str, Any]) -> float:
     return float(_closest_pairs(dict(positions=[info["positions"]], alive=[info.get("alive", True)]), 1)[0])
 
 
-def load_model(path: str | Path) -> BaseAlgorithm:
-    """
-    Load a zip saved by :class:`~sb3_multicritic.MultiCriticPPO` or SB3's PPO; the class is read from the zip's saved
-    data (MultiCriticPPO saves its ``critic`` and ``reward_key``).
-
-    :raises FileNotFoundError: no file at ``path``
-    :raises ValueError: naming the file, when it is no zip saved by Stable-Baselines3
-    """
-    from stable_baselines3 import PPO
-
-    from sb3_multicritic import MultiCriticPPO
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"No model file at {path}")
-    if not zipfile.is_zipfile(path):
-        raise ValueError(f"{path} is not a model zip saved by Stable-Baselines3 (not a zip file)")
-    with zipfile.ZipFile(path) as archive:
-        if "data" not in archive.namelist():
-            raise ValueError(f"{path} is not a model zip saved by Stable-Baselines3 (no 'data' entry)")
-        try:
-            data = json.loads(archive.read("data"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as error:
-            raise ValueError(f"{path}: its 'data' entry is not the JSON Stable-Baselines3 writes ({error})") from None
-    algo = MultiCriticPPO if isinstance(data, dict) and {"critic", "reward_key"} <= data.keys() else PPO
-    return algo.load(path)
-
-
-def vec_normalize_beside(model_path: str | Path) -> VecNormalize | None:
-    """
-    The VecNormalize statistics saved with a zip, if any: ``<name>_vecnormalize.pkl`` beside it (our atomic saves) or
-    ``<folder>/<env>/vecnormalize.pkl`` (an rl_zoo3 log folder), without an env (:meth:`VecNormalize.normalize_obs`).
-    """
-    from sb3_multicritic.common.checkpoints import vecnormalize_path
-
-    model_path = Path(model_path)
-    for candidate in (vecnormalize_path(model_path), model_path.parent / model_path.stem / "vecnormalize.pkl"):
-        if candidate.is_file():
-            with open(candidate, "rb") as file:
-                statistics = pickle.load(file)
-            statistics.training = False
-            return statistics
-    return None
-
-
-def saved_env(model_path: str | Path) -> tuple[str, dict[str, Any]] | None:
-    """
-    The env id and env arguments a zip was trained with, from its folder: a grid run folder (``config.json``) or an
-    rl_zoo3 log folder (``<env>/config.yml``, which holds the env_kwargs trained with, and ``<env>/args.yml``, the
-    command line's, which rl_zoo3 put in place of the entry's); None when the folder holds neither.
-    """
-    import yaml
-
-    folder = Path(model_path).parent
-    grid_config = folder / "config.json"
-    if grid_config.is_file():
-        config = json.loads(grid_config.read_text())
-        if "env_id" in config:
-            return config["env_id"], {**config.get("env_kwargs", {}), "n_drones": config["n_drones"]}
-    zoo_folder = folder / Path(model_path).stem
-    if (zoo_folder / "args.yml").is_file():
-        with open(zoo_folder / "args.yml") as file:
-            args = yaml.load(file, Loader=yaml.UnsafeLoader)  # rl_zoo3 writes an OrderedDict
-        env_kwargs: dict[str, Any] = {}
-        if (zoo_folder / "config.yml").is_file():
-            with open(zoo_folder / "config.yml") as file:
-                env_kwargs.update(dict(yaml.load(file, Loader=yaml.UnsafeLoader)).get("env_kwargs") or {})
-        env_kwargs.update(args.get("env_kwargs") or {})
-        return str(args["env"]), env_kwargs
-    return None
-
-
-def require_matching_spaces(
-    model: BaseAlgorithm, env: gym.Env | gym.vector.VectorEnv, model_path: Path, env_id: str, env_kwargs: dict
-) -> None:
-    """
-    :raises ValueError: naming both sides when the model was trained on other observation or action spaces (an env
-        built with other arguments, e.g. another ``n_drones`` or ``observe_neighbors``)
-    """
-    observation_space = getattr(env, "single_observation_space", env.observation_space)  # a VectorEnv: one env's
-    action_space = getattr(env, "single_action_space", env.action_space)
-    if model.observation_space != observation_space or model.action_space != action_space:
-        raise ValueError(
-            f"{model_path} was trained for observations {model.observation_space} and actions {model.action_space}, "
-            f"but {env_id} with {env_kwargs} has {observation_space} and {action_space}: "
-            "pass the env arguments it was trained with (--env-kwargs, e.g. n_drones:8 observe_neighbors:3)"
-        )
-
-
 def evaluation_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """
     ``env_kwargs`` with the env class's ``evaluation_kwargs`` (its training-only arguments, e.g. the navigation
@@ -277,23 +178,3 @@ def evaluation_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, 
         return dict(env_kwargs)
     env_class = gym.envs.registration.load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
     return {**env_kwargs, **getattr(env_class, "evaluation_kwargs", {})}
-
-
-def env_of(model_path: str | Path, env_id: str | None, env_kwargs: dict[str, Any]) -> tuple[str, dict[str, Any]]:
-    """
-    The env to play a zip on: ``env_id`` (default: the one its folder saved, :func:`saved_env`) with the arguments
-    its folder saved for that id, the training-only ones at their evaluation values (:func:`evaluation_env_kwargs`),
-    updated with ``env_kwargs``.
-
-    :raises ValueError: when no ``env_id`` is given and the folder saved none
-    """
-    saved = saved_env(model_path)
-    if env_id is None:
-        if saved is None:
-            raise ValueError(
-                f"{model_path}: pass --env (its folder holds neither a grid run's config.json nor an rl_zoo3 log's "
-                f"{Path(model_path).stem}/args.yml to read the env from)"
-            )
-        env_id = saved[0]
-    trained = saved[1] if saved is not None and saved[0] == env_id else {}
-    return env_id, {**evaluation_env_kwargs(env_id, trained), **env_kwargs}

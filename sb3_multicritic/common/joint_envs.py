@@ -195,20 +195,26 @@ class PettingZooJointEnv(JointEnv):
         self.env.close()
 
 
+class MissingExtraError(ImportError):
+    """An optional dependency is not installed; the message names the extra of sb3-multicritic that installs it."""
+
+
 def require(module: str, extra: str) -> Any:
     """
     Import an optional dependency, or say which extra of sb3-multicritic installs it.
 
     :param module: the module to import
     :param extra: the name of the extra that provides it
-    :raises ImportError: naming the extra when the module is missing
+    :raises MissingExtraError: naming the extra when the module is missing
     """
     import importlib
 
     try:
         return importlib.import_module(module)
     except ImportError as error:
-        raise ImportError(f"{module} is not installed: install it with pip install 'sb3-multicritic[{extra}]'") from error
+        raise MissingExtraError(
+            f"{module} is not installed: install it with pip install 'sb3-multicritic[{extra}]'"
+        ) from error
 
 
 def newest_version(module: str) -> str:

@@ -25,6 +25,7 @@ from sb3_multicritic.common.distributions import (
     AgentwiseStateDependentNoiseDistribution,
 )
 from sb3_multicritic.common.type_aliases import CRITIC_MODES, CriticMode, n_value_outputs
+from sb3_multicritic.common.value_norm import ValueNormalizer
 
 #: torch's probes of a CPU's native bfloat16 matrix products (private: a release that renames one reads as "not native").
 _CPU_BFLOAT16_PROBES = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
@@ -446,6 +447,9 @@ class MultiCriticPolicy(ActorCriticPolicy):
         bfloat16 products (:func:`native_bfloat16`; e.g. an AVX2-only CPU, where they would be about 20x slower)
         the hidden layers run in float32 and a warning says so; the setting is kept (saved with the model, it
         takes effect again on a machine that has them). False (default): float32, as SB3.
+    :param normalize_value: the value networks predict normalized values (a :class:`ValueNormalizer` per value output,
+        ``value_normalizer``, whose statistics :class:`~sb3_multicritic.MultiCriticPPO` updates); the policy's values
+        (``forward``, ``predict_values``, ``evaluate_actions``) stay in the reward's units. False (default): SB3's.
     :param kwargs: all other arguments of :class:`stable_baselines3.common.policies.ActorCriticPolicy`
     """
 
@@ -463,6 +467,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         shared_actor: bool = False,
         neighbor_encoder: dict[str, Any] | None = None,
         mixed_precision: bool = False,
+        normalize_value: bool = False,
         **kwargs: Any,
     ):
         if critic not in CRITIC_MODES:
@@ -481,6 +486,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
             _check_agent_slots(observation_space, action_space, self.n_critics)
         self.neighbor_encoder = _normalize_neighbor_encoder(neighbor_encoder, self.shared_actor)
         self.mixed_precision = bool(mixed_precision)
+        self.normalize_value = bool(normalize_value)
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, *args, **kwargs)
 
     @property
@@ -497,6 +503,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
             shared_actor=self.shared_actor,
             neighbor_encoder=self.neighbor_encoder,
             mixed_precision=self.mixed_precision,
+            normalize_value=self.normalize_value,
         )
         return data
 
@@ -544,18 +551,28 @@ class MultiCriticPolicy(ActorCriticPolicy):
                 get_action_dim(self.action_space), self.n_critics, **(self.dist_kwargs or {})
             )
         super()._build(lr_schedule)
-        if self.critic == "single" and not self.shared_actor:
-            return
-        if self.shared_actor:
-            latent_per_agent = self.mlp_extractor.policy_net.out_dim
-            action_per_agent = get_action_dim(self.action_space) // self.n_critics
-            self.action_net = AgentwiseMLP(self.n_critics, latent_per_agent, [], self.activation_fn, out_dim=action_per_agent)
-            if self.ortho_init:
-                self.action_net.apply(partial(self.init_weights, gain=0.01))
-            self.action_net.to(self.device)
-        if self.critic != "single":
-            self._build_value_net()
-        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+        if self.critic != "single" or self.shared_actor:
+            if self.shared_actor:
+                latent_per_agent = self.mlp_extractor.policy_net.out_dim
+                action_per_agent = get_action_dim(self.action_space) // self.n_critics
+                self.action_net = AgentwiseMLP(
+                    self.n_critics, latent_per_agent, [], self.activation_fn, out_dim=action_per_agent
+                )
+                if self.ortho_init:
+                    self.action_net.apply(partial(self.init_weights, gain=0.01))
+                self.action_net.to(self.device)
+            if self.critic != "single":
+                self._build_value_net()
+            self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+        self.value_normalizer: ValueNormalizer | None = None
+        if self.normalize_value:  # buffers, no parameters: the optimizer is unchanged
+            self.value_normalizer = ValueNormalizer(self.n_value_outputs).to(self.device)
+            self.value_net.register_forward_hook(self._denormalize_values)
+
+    def _denormalize_values(self, module: nn.Module, inputs: Any, output: th.Tensor) -> th.Tensor:
+        """Forward hook of ``value_net`` (with ``normalize_value``): its normalized output in the reward's units."""
+        assert self.value_normalizer is not None
+        return self.value_normalizer.denormalize(output)
 
     def _build_value_net(self) -> None:
         latent_dim_vf = self.mlp_extractor.latent_dim_vf

@@ -11,17 +11,25 @@ import numpy as np
 MO_GYMNASIUM_KEY = "vector_reward"
 
 
+def reward_vector_value(info: dict[str, Any], reward_key: str) -> Any:
+    """
+    The one lookup of the reward vector in an info dict (of one env, or of a Gymnasium ``VectorEnv`` with an env
+    axis): ``info[reward_key]``, else MO-Gymnasium's ``info["vector_reward"]``, else None. A key present with the
+    value None counts as absent.
+    """
+    value = info.get(reward_key)
+    return info.get(MO_GYMNASIUM_KEY) if value is None else value
+
+
 def find_reward_vector(info: dict[str, Any], reward_key: str) -> np.ndarray | None:
     """
-    The reward vector of one step, from ``info[reward_key]`` or else MO-Gymnasium's ``info["vector_reward"]``.
+    The reward vector of one step (:func:`reward_vector_value`), flat, as float32.
 
     :param info: the info dict of one env step
     :param reward_key: the preferred key
     :return: the vector as float32, or None when neither key is present
     """
-    value = info.get(reward_key)
-    if value is None:
-        value = info.get(MO_GYMNASIUM_KEY)
+    value = reward_vector_value(info, reward_key)
     return None if value is None else np.asarray(value, dtype=np.float32).reshape(-1)
 
 

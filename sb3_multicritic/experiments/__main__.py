@@ -4,8 +4,10 @@ python -m sb3_multicritic.experiments run --profile quick --root results/quick
 python -m sb3_multicritic.experiments run --profile local --root results/local --workers 2
 python -m sb3_multicritic.experiments run --profile quick --root results/warm --conf-file zoo_configs/mcppo.yml
 python -m sb3_multicritic.experiments run --profile local --root results/joint --critics multi --hyperparams ratio:joint
+python -m sb3_multicritic.experiments run --profile quick --root results/wind --env-kwargs wind:gusts
 python -m sb3_multicritic.experiments run --profile paper --root results/paper --backend ray --ray-address auto
 python -m sb3_multicritic.experiments report --root results/quick --out docs/results
+python -m sb3_multicritic.experiments thin --root results/quick
 """
 
 import argparse
@@ -15,10 +17,10 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from sb3_multicritic.common.cli import add_debug_flag, parse_key_values, run_command
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
 from sb3_multicritic.experiments.grid import PROFILES, grid, run_grid
-from sb3_multicritic.experiments.report import write_report
+from sb3_multicritic.experiments.report import thin_logs, write_report
+from sb3_multicritic.tools.cli import add_debug_flag, parse_key_values, run_command
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -49,6 +51,13 @@ def main(argv: list[str] | None = None) -> None:
         metavar="KEY:VALUE",
         help="override keys of the hyperparameter file's entry, values read as YAML (e.g. ratio:per_dim n_epochs:5)",
     )
+    run.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        default=[],
+        metavar="KEY:VALUE",
+        help="env arguments merged into the entry's env_kwargs (a key given here wins), values read as YAML",
+    )
     run.add_argument("--backend", choices=["local", "ray"], default="local")
     run.add_argument("--workers", type=int, help="parallel runs (default: the number of cores)")
     run.add_argument("--ray-address", help="an existing Ray cluster (default: a local instance)")
@@ -56,6 +65,12 @@ def main(argv: list[str] | None = None) -> None:
     report.add_argument("--root", type=Path, required=True)
     report.add_argument("--out", type=Path, required=True)
     report.add_argument("--title", default=None, help="what the runs are (e.g. the profile), in the report's heading")
+    report.add_argument(
+        "--pool-precisions", action="store_true", help="pool runs of different precision in one cell (said in the header)"
+    )
+    thin = commands.add_parser("thin", help="lean logs of the complete runs, for committing (progress.csv -> .csv.gz)")
+    thin.add_argument("--root", type=Path, required=True)
+    thin.add_argument("--train-every", type=int, default=10, help="keep the train/* columns in every k-th row")
     add_debug_flag(parser)
     args = parser.parse_args(argv)
     if args.command == "run":
@@ -71,7 +86,13 @@ def main(argv: list[str] | None = None) -> None:
     console = Console()
 
     if args.command == "report":
-        console.print(f"wrote {write_report(args.root, args.out, args.title)}")
+        console.print(f"wrote {write_report(args.root, args.out, args.title, args.pool_precisions)}")
+        return
+    if args.command == "thin":
+        if args.train_every < 1:
+            parser.error(f"--train-every must be a positive integer, got {args.train_every}")
+        thinned = thin_logs(args.root, args.train_every)
+        console.print(f"thinned {len(thinned)} logs of complete runs below {args.root}")
         return
     settings = dict(PROFILES[args.profile])
     overrides = [key for key in ("env_id", "n_drones", "critics", "seeds", "timesteps") if getattr(args, key) is not None]
@@ -80,6 +101,9 @@ def main(argv: list[str] | None = None) -> None:
     if args.conf_file is not None:
         settings["config"] = args.conf_file
     hyperparams = parse_key_values(args.hyperparams, "--hyperparams")
+    env_kwargs = parse_key_values(args.env_kwargs, "--env-kwargs")
+    if env_kwargs:
+        hyperparams["env_kwargs"] = {**(hyperparams.get("env_kwargs") or {}), **env_kwargs}
     specs = grid(**settings, from_scratch=args.from_scratch, overrides=hyperparams)
     overrides += [f"{key}={value!r}" for key, value in hyperparams.items()]
     origin = f"{args.profile} profile" + (f", overriding {', '.join(overrides)}" if overrides else "")

@@ -3,7 +3,9 @@
 A run folder holds ``config.json``, ``logs/attempt_<k>/progress.csv`` (one per start, so a resumed run keeps its
 earlier log), ``checkpoint.zip`` while it trains, and at the end ``model.zip`` and ``metrics.json`` (written last:
 a run whose ``metrics.json`` has the grid's budget is complete and is skipped; one of a smaller budget goes on from
-its ``model.zip`` to the grid's; it also records the wall time of the run's last attempt and the machine). A failed
+its ``model.zip`` to the grid's; it also records the wall time of the run's last attempt and what the run trained
+with: every resolved argument of the algorithm, the precision of its hidden layers, the versions, the CPU and the
+commit, :func:`~sb3_multicritic.tools.provenance.provenance`). A failed
 run leaves ``error.txt`` and the grid goes on.
 
 A process trains a run only while it holds the run's lock (``run.lock``, released by the system when the process
@@ -23,6 +25,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sb3_multicritic.common.checkpoints import write_json_atomically
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
 from sb3_multicritic.zoo.entry import training_setup, zoo_env_kwargs, zoo_hyperparams
 
@@ -83,7 +86,7 @@ def grid(
     :param config: the hyperparameter file of the defaults (e.g. ``zoo_configs/mcppo_from_scratch.yml``), or the
         name of a shipped one (``"mcppo_from_scratch"``)
     :param overrides: keys that replace the entry's (rl_zoo3's ``--hyperparams``, e.g. ``{"ratio": "per_dim"}``;
-        ``env_kwargs`` replaces the entry's whole), checked as the file's are; not the grid's own axes
+        ``env_kwargs`` is merged into the entry's, its keys winning), checked as the file's are; not the grid's own axes
     :raises ValueError: for an override of ``critic`` or ``n_timesteps`` (the grid's ``critics``, ``timesteps``)
     """
     axes = sorted(set(overrides or {}) & {"critic", "n_timesteps", "policy"})
@@ -102,12 +105,6 @@ def grid(
         for n in n_drones
         for critic in critics
     ]
-
-
-def _write_json(path: Path, data: Any) -> None:
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    temporary.write_text(json.dumps(data, indent=2, default=str))
-    os.replace(temporary, path)
 
 
 class RunLock:
@@ -198,7 +195,7 @@ def run_one(spec: RunSpec, root: str | Path) -> dict[str, Any]:
             (folder / "error.txt").write_text(traceback.format_exc())
             return dict(name=spec.name, status="failed", error=traceback.format_exc(limit=3))
         (folder / "error.txt").unlink(missing_ok=True)
-        _write_json(folder / "metrics.json", metrics)
+        write_json_atomically(folder / "metrics.json", metrics)
         discard_checkpoint(folder)  # model.zip is the final model
         return dict(name=spec.name, status="resumed" if resumed else "done")
     finally:
@@ -335,12 +332,13 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
         train_with_checkpoints,
     )
     from sb3_multicritic.common.evaluation import evaluate, evaluation_env_kwargs
-    from sb3_multicritic.common.runtime import configure_cpu_training
     from sb3_multicritic.common.vec_env import make_env
+    from sb3_multicritic.tools.provenance import provenance
+    from sb3_multicritic.tools.runtime import configure_cpu_training
 
     configure_cpu_training()
     started = time.perf_counter()
-    _write_json(folder / "config.json", asdict(spec))
+    write_json_atomically(folder / "config.json", asdict(spec))
     hyperparams, setup = training_setup(spec.hyperparams)
     env_kwargs = {**spec.env_kwargs, "n_drones": spec.n_drones}
     env = setup.make_vec_env(spec.env_id, spec.seed, env_kwargs)
@@ -373,32 +371,9 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
         num_timesteps=int(model.num_timesteps),
         iterations=int(model.num_timesteps // rollout),
         wall_seconds=time.perf_counter() - started,
-        machine=machine(),
+        **provenance(model),  # algorithm, arguments, ratio, normalize_value, precision, machine
         eval_env_kwargs=eval_env_kwargs,
         **metrics,
-    )
-
-
-def machine() -> dict[str, Any]:
-    """Where a run ran: platform, CPU count, the versions that matter for its numbers and whether the CPU computes
-    bfloat16 natively (if not, a ``mixed_precision`` policy trained in float32)."""
-    import gymnasium
-    import pybullet
-    import stable_baselines3
-    import torch
-
-    from sb3_multicritic.common.policies import native_bfloat16
-
-    return dict(
-        platform=platform.platform(),
-        processor=platform.processor() or platform.machine(),
-        cpus=os.cpu_count(),
-        python=platform.python_version(),
-        torch=torch.__version__,
-        stable_baselines3=stable_baselines3.__version__,
-        gymnasium=gymnasium.__version__,
-        pybullet_api=pybullet.getAPIVersion(),
-        native_bfloat16=native_bfloat16("cpu"),
     )
 
 

@@ -1,6 +1,5 @@
 """The paper's tables and figures from a results folder written by :func:`~sb3_multicritic.experiments.grid.run_grid`."""
 
-import csv
 import json
 from collections import Counter, defaultdict
 from pathlib import Path
@@ -8,7 +7,9 @@ from typing import Any
 
 import numpy as np
 
+from sb3_multicritic.common.metrics import similarity
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
+from sb3_multicritic.tools.run_folders import progress_rows
 
 CRITIC_ORDER = CRITIC_MODES
 #: The paper's multi / single ratios of the mean aggregated reward per number of drones (its Table I; negligible
@@ -37,40 +38,91 @@ def incomplete(root: str | Path) -> list[tuple[str, str]]:
     return missing
 
 
-def progress_rows(run_folder: str | Path) -> list[dict[str, float]]:
-    """A run's logged rows over all its attempts, in step order (a resumed run has several)."""
-    rows = []
-    for path in sorted(Path(run_folder).glob("logs/attempt_*/progress.csv")):
-        with path.open(newline="") as file:
-            rows += [{k: float(v) for k, v in row.items() if v not in ("", None)} for row in csv.DictReader(file)]
-    return sorted(rows, key=lambda row: row.get("time/total_timesteps", 0.0))
+#: The paper's own metric: the mean training-time aggregated reward over the last tenth of the training.
+PAPER_METRIC_KEY = "rollout/aggregated_reward"
+#: The bootstrap of the ratio intervals: resamples, confidence level, and the seed of ``numpy.random.default_rng``.
+BOOTSTRAP_RESAMPLES, CONFIDENCE, BOOTSTRAP_SEED = 10_000, 0.95, 0
 
 
-def summarize(runs: list[dict[str, Any]]) -> dict[tuple[str, int, str], dict[str, Any]]:
-    """Per (env, n, critic): mean, std, min, max of aggregated reward and similarity over seeds, and the rates."""
+def last_tenth_mean(rows: list[dict[str, float]], key: str = PAPER_METRIC_KEY) -> float:
+    """The mean of ``key`` over the logged rows of the last tenth of a run's steps (NaN without such rows)."""
+    rows = [row for row in rows if np.isfinite(row.get(key, np.nan)) and "time/total_timesteps" in row]
+    if not rows:
+        return float("nan")
+    end = rows[-1]["time/total_timesteps"]
+    return float(np.mean([row[key] for row in rows if row["time/total_timesteps"] > 0.9 * end]))
+
+
+def per_episode_similarity(run: dict[str, Any]) -> float:
+    """The mean over a run's evaluation episodes of each episode's similarity (NaN without ``episode_returns``)."""
+    episodes = run.get("episode_returns") or []
+    return float(np.mean([similarity(returns) for returns in episodes])) if episodes else float("nan")
+
+
+def _spread(values: list[float]) -> dict[str, Any]:
+    """Mean, sample standard deviation (NaN for one value), min, max of the finite ``values``, and the values."""
+    array = np.asarray([value for value in values if np.isfinite(value)], dtype=np.float64)
+    if not len(array):
+        return dict(mean=float("nan"), sd=float("nan"), min=float("nan"), max=float("nan"), values=[])
+    return dict(
+        mean=float(array.mean()),
+        sd=float(array.std(ddof=1)) if len(array) > 1 else float("nan"),
+        min=float(array.min()),
+        max=float(array.max()),
+        values=array.tolist(),
+    )
+
+
+def _machine_name(run: dict[str, Any]) -> str:
+    machine = run.get("machine") or {}
+    return machine.get("cpu_model") or machine.get("platform") or "unknown"
+
+
+def summarize(
+    runs: list[dict[str, Any]], root: str | Path | None = None, pool_precisions: bool = False
+) -> dict[tuple[str, int, str], dict[str, Any]]:
+    """
+    Per (env, n, critic): the aggregated reward of the deterministic evaluation (mean, sample SD, min, max over
+    seeds), the paper's metric (:func:`last_tenth_mean` of each run's log below ``root``; NaN without ``root``), the
+    similarity of the mean return vector and the mean of the per-episode similarities, the rates, and the precision
+    and machines of the runs (:func:`~sb3_multicritic.tools.provenance.recorded_precision`).
+
+    :param pool_precisions: allow a cell whose runs trained in different precisions
+    :raises ValueError: naming the cells that mix precisions, unless ``pool_precisions``
+    """
+    from sb3_multicritic.tools.provenance import recorded_precision
+
     cells: dict[tuple[str, int, str], list[dict[str, Any]]] = defaultdict(list)
     for run in runs:
         cells[(run["env_id"], run["n_drones"], run["critic"])].append(run)
     summary = {}
     for key, cell in cells.items():
-        stats = {}
-        for metric in ("aggregated_reward", "similarity"):
-            values = np.array([run[metric] for run in cell])
-            stats[metric] = dict(
-                mean=float(values.mean()),
-                std=float(values.std()),
-                min=float(values.min()),
-                max=float(values.max()),
-                values=values.tolist(),
-            )
-        stats.update(
+        precisions = Counter(recorded_precision(run) for run in cell)
+        last_tenths = [last_tenth_mean(progress_rows(Path(root) / _run_name(run))) if root else np.nan for run in cell]
+        summary[key] = dict(
+            aggregated_reward=_spread([run["aggregated_reward"] for run in cell]),
+            last_tenth=_spread(last_tenths),
+            similarity=_spread([run["similarity"] for run in cell]),
+            similarity_per_episode=_spread([per_episode_similarity(run) for run in cell]),
             seeds=len(cell),
             iterations=float(np.mean([run["iterations"] for run in cell])),
             success_rate=float(np.mean([run["success_rate"] for run in cell])),
             collision_rate=float(np.mean([run["collision_rate"] for run in cell])),
             at_target_rate=float(np.mean([run.get("at_target_rate", np.nan) for run in cell])),
+            precisions=dict(precisions),
+            machines=dict(Counter(_machine_name(run) for run in cell)),
         )
-        summary[key] = stats
+    mixed = sorted(
+        f"{env} n = {n} {critic} ({dict(summary[(env, n, critic)]['precisions'])})"
+        for env, n, critic in summary
+        if len(summary[(env, n, critic)]["precisions"]) > 1
+    )
+    if mixed and not pool_precisions:
+        raise ValueError(
+            f"{len(mixed)} cell(s) mix runs of different precision ({'; '.join(mixed[:3])}"
+            f"{'; ...' if len(mixed) > 3 else ''}); the report pools them only when told to "
+            "(--pool-precisions), and then says so in its header"
+        )
     return summary
 
 
@@ -85,8 +137,12 @@ def setup_lines(runs: list[dict[str, Any]]) -> list[str]:
         f"seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}); deterministic evaluation over "
         f"{', '.join(str(e) for e in sorted({run['eval_episodes'] for run in runs}))} episodes per run.",
     ]
-    hyperparams = {json.dumps(run["hyperparams"], sort_keys=True) for run in runs}
-    lines += [f"- Hyperparameters (the same for every critic): `{h}`." for h in sorted(hyperparams)]
+    by_hyperparams: dict[str, set[str]] = defaultdict(set)
+    for run in runs:
+        by_hyperparams[json.dumps(run["hyperparams"], sort_keys=True)].add(run["critic"])
+    for hyperparams, critics in sorted(by_hyperparams.items()):
+        arms = "every critic" if len(by_hyperparams) == 1 else ", ".join(sorted(critics, key=_critic_rank))
+        lines.append(f"- Hyperparameters ({arms}): `{hyperparams}`.")
     env_kwargs = {json.dumps(run.get("env_kwargs") or {}, sort_keys=True) for run in runs} - {"{}"}
     lines += [f"- Env arguments besides the number of drones: `{e}`." for e in sorted(env_kwargs)]
     walls = [run["wall_seconds"] for run in runs if "wall_seconds" in run]
@@ -98,7 +154,9 @@ def setup_lines(runs: list[dict[str, Any]]) -> list[str]:
     for described, count in sorted(machines.items()):
         m = json.loads(described)
         lines.append(
-            f"- Machine ({count} {'run' if count == 1 else 'runs'}): {m['platform']}, {m['cpus']} CPUs, Python {m['python']}, "
+            f"- Machine ({count} {'run' if count == 1 else 'runs'}): {m['platform']}"
+            + (f", {m['cpu_model']}" if m.get("cpu_model") else "")
+            + f", {m['cpus']} CPUs, Python {m['python']}, "
             f"torch {m['torch']}, Stable-Baselines3 {m['stable_baselines3']}, Gymnasium {m['gymnasium']}"
             + {True: ", native bfloat16", False: ", no native bfloat16 (mixed_precision hidden layers in float32)"}.get(
                 m.get("native_bfloat16"), ""
@@ -117,25 +175,85 @@ def welch_p_value(a: list[float], b: list[float]) -> float:
     return float(stats.ttest_ind(a, b, equal_var=False).pvalue)
 
 
+def mann_whitney_p_value(a: list[float], b: list[float]) -> float:
+    """Two-sided Mann-Whitney U test p-value (scipy's exact method for small samples without ties; NaN when a sample
+    is empty). At 5 seeds against 5 its floor is 2/252 = 0.0079."""
+    from scipy import stats
+
+    if not len(a) or not len(b):
+        return float("nan")
+    return float(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
+
+
+def bootstrap_ratio_interval(
+    a: list[float], b: list[float], resamples: int = BOOTSTRAP_RESAMPLES, seed: int = BOOTSTRAP_SEED
+) -> tuple[float, float]:
+    """
+    The 95% percentile bootstrap interval of ``mean(a) / mean(b)``: the seeds of each arm resampled with replacement
+    within the arm, ``resamples`` times (``numpy.random.default_rng(seed)`` draws all of ``a``'s indices, then all of
+    ``b``'s); NaN when a resampled mean of ``b`` is not positive (the ratio of reward means needs positive means).
+    """
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    means_a = a[rng.integers(0, len(a), (resamples, len(a)))].mean(axis=1)
+    means_b = b[rng.integers(0, len(b), (resamples, len(b)))].mean(axis=1)
+    if np.any(means_b <= 0):
+        return float("nan"), float("nan")
+    tail = 100 * (1 - CONFIDENCE) / 2
+    low, high = np.percentile(means_a / means_b, [tail, 100 - tail])
+    return float(low), float(high)
+
+
+def _p(value: float) -> str:
+    return "n/a" if np.isnan(value) else f"{value:.3g}"
+
+
+def _critic_rank(critic: str) -> int:
+    return CRITIC_ORDER.index(critic) if critic in CRITIC_ORDER else len(CRITIC_ORDER)
+
+
+def _sort_key(key: tuple[str, int, str]) -> tuple[str, int, int]:
+    return key[0], key[1], _critic_rank(key[2])
+
+
+def _cell_row(key: tuple[str, int, str], cell: dict[str, Any], numbers: tuple[float, ...], *extra: str) -> str:
+    """A cell's table row: env, n, critic, seeds, then ``numbers`` to 4 significant digits and ``extra`` as given."""
+    values = [f"{number:.4g}" for number in numbers] + list(extra)
+    return f"| {key[0]} | {key[1]} | {key[2]} | {cell['seeds']} | " + " | ".join(values) + " |"
+
+
 def markdown_tables(summary: dict[tuple[str, int, str], dict[str, Any]]) -> str:
-    """Tables I and II of the paper (aggregated reward, similarity), the rates, and multi and hybrid vs single per n."""
-    keys = sorted(summary, key=lambda key: (key[0], key[1], CRITIC_ORDER.index(key[2]) if key[2] in CRITIC_ORDER else 9))
-    out = []
-    for metric, title in (("aggregated_reward", "Aggregated reward"), ("similarity", "Similarity")):
-        out += [
-            f"### {title} (over seeds)",
-            "",
-            "| env | n | critic | seeds | mean | std | min | max | iterations |",
-            "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
-        ]
-        for key in keys:
-            s, m = summary[key], summary[key][metric]
-            out.append(
-                f"| {key[0]} | {key[1]} | {key[2]} | {s['seeds']} | {m['mean']:.4g} | {m['std']:.4g} | {m['min']:.4g} | "
-                f"{m['max']:.4g} | {s['iterations']:.0f} |"
-            )
-        out.append("")
+    """Tables I and II of the paper (aggregated reward, similarity), the rates, the precision and machines of each
+    cell, and every arm against single and against multi (:func:`ratio_table`)."""
+    keys = sorted(summary, key=_sort_key)
+    out = [
+        "### Aggregated reward (over seeds; SD is the sample standard deviation)",
+        "",
+        "Final: the deterministic evaluation of the final model (the episodes per run are in the setup); last tenth: "
+        "the paper's metric, the mean training-time aggregated reward over the last tenth of the training.",
+        "",
+        "| env | n | critic | seeds | final mean | final SD | min | max | last tenth mean | last tenth SD | iterations |",
+        "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for key in keys:
+        m, t = summary[key]["aggregated_reward"], summary[key]["last_tenth"]
+        cells = (m["mean"], m["sd"], m["min"], m["max"], t["mean"], t["sd"])
+        out.append(_cell_row(key, summary[key], cells, f"{summary[key]['iterations']:.0f}"))
     out += [
+        "",
+        "### Similarity (over seeds)",
+        "",
+        "Of the mean return vector (the paper's definition over a window of episodes), and the mean over episodes of "
+        "each episode's similarity.",
+        "",
+        "| env | n | critic | seeds | of the mean vector | SD | per episode | SD |",
+        "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for key in keys:
+        m, e = summary[key]["similarity"], summary[key]["similarity_per_episode"]
+        out.append(_cell_row(key, summary[key], (m["mean"], m["sd"], e["mean"], e["sd"])))
+    out += [
+        "",
         "### Success and collisions (deterministic evaluation, mean over seeds)",
         "",
         "| env | n | critic | success rate | collision rate | drones at target |",
@@ -146,33 +264,71 @@ def markdown_tables(summary: dict[tuple[str, int, str], dict[str, Any]]) -> str:
         f"{summary[k]['at_target_rate']:.2f} |"
         for k in keys
     ]
-    for arm in ("multi", "hybrid"):
-        out += ["", *welch_table(summary, keys, arm)]
+    out += [
+        "",
+        "### Precision and machine of each cell",
+        "",
+        "The precision the hidden layers ran in, as each run recorded it (`unknown`: a run from before the record whose "
+        "machine record does not say), and the CPUs.",
+        "",
+        "| env | n | critic | precision | machines |",
+        "| --- | ---: | --- | --- | --- |",
+    ]
+    for key in keys:
+        s = summary[key]
+        precisions = ", ".join(f"{name} {count}" for name, count in sorted(s["precisions"].items()))
+        machines = ", ".join(f"{name} ({count})" for name, count in sorted(s["machines"].items()))
+        out.append(f"| {key[0]} | {key[1]} | {key[2]} | {precisions} | {machines} |")
+    for arm, baseline in RATIO_PAIRS:
+        table = ratio_table(summary, keys, arm, baseline)
+        if table:
+            out += ["", *table]
     return "\n".join(out) + "\n"
 
 
-def welch_table(summary: dict[tuple[str, int, str], dict[str, Any]], keys: list[tuple[str, int, str]], arm: str) -> list[str]:
-    """The rows of ``arm`` vs single per (env, n): means, difference, ratio and Welch p-value of the aggregated reward."""
-    paper = arm == "multi"  # the paper reports multi against single
-    out = [
-        f"### {arm.capitalize()} vs single (Welch t-test on the aggregated reward)",
-        "",
-        f"| env | n | {arm} mean | single mean | difference | ratio | p-value |" + (" paper's ratio |" if paper else ""),
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |" + (" ---: |" if paper else ""),
-    ]
+#: The ratios of the report: every arm against single, and multi against the other per-agent critics.
+RATIO_PAIRS = (("hybrid", "single"), ("multi", "single"), ("shared", "single"), ("multi", "hybrid"), ("multi", "shared"))
+
+
+def ratio_table(
+    summary: dict[tuple[str, int, str], dict[str, Any]], keys: list[tuple[str, int, str]], arm: str, baseline: str
+) -> list[str]:
+    """
+    The rows of ``arm`` against ``baseline`` per (env, n) where both have runs: the means of the final aggregated
+    reward, their difference, their ratio with its 95% bootstrap interval (:func:`bootstrap_ratio_interval`; both
+    means positive), the Welch t-test's and the Mann-Whitney U test's p-values, and for multi / single on the
+    navigation env the paper's ratio. Empty when no (env, n) has both.
+    """
+    paper = (arm, baseline) == ("multi", "single")
+    rows = []
     for env_id, n in sorted({(k[0], k[1]) for k in keys}):
-        other, single = summary.get((env_id, n, arm)), summary.get((env_id, n, "single"))
-        if other and single:
-            a, b = other["aggregated_reward"], single["aggregated_reward"]
-            ratio = f"{a['mean'] / b['mean']:.2f}" if a["mean"] > 0 and b["mean"] > 0 else "n/a"  # needs positive means
-            p_value = welch_p_value(a["values"], b["values"])
-            tested = "n/a (one seed)" if np.isnan(p_value) else f"{p_value:.3g}"  # the test needs two values per arm
-            row = f"| {env_id} | {n} | {a['mean']:.4g} | {b['mean']:.4g} | {a['mean'] - b['mean']:.4g} | {ratio} | {tested} |"
-            if paper:
-                reported = PAPER_MULTI_OVER_SINGLE.get(n) if "MultiQuadNav" in env_id else None
-                row += f" {reported:.2f} |" if reported else (" ~1 |" if n == 2 and "MultiQuadNav" in env_id else " |")
-            out.append(row)
-    return out
+        other, base = summary.get((env_id, n, arm)), summary.get((env_id, n, baseline))
+        if not (other and base):
+            continue
+        a, b = other["aggregated_reward"], base["aggregated_reward"]
+        positive = a["mean"] > 0 and b["mean"] > 0
+        ratio = f"{a['mean'] / b['mean']:.2f}" if positive else "n/a"
+        low, high = bootstrap_ratio_interval(a["values"], b["values"]) if positive else (np.nan, np.nan)
+        interval = "n/a" if np.isnan(low) else f"{low:.2f} to {high:.2f}"
+        welch = welch_p_value(a["values"], b["values"])
+        row = (
+            f"| {env_id} | {n} | {a['mean']:.4g} | {b['mean']:.4g} | {a['mean'] - b['mean']:.4g} | {ratio} | {interval} | "
+            f"{'n/a (one seed)' if np.isnan(welch) else _p(welch)} | {_p(mann_whitney_p_value(a['values'], b['values']))} |"
+        )
+        if paper:
+            reported = PAPER_MULTI_OVER_SINGLE.get(n) if "MultiQuadNav" in env_id else None
+            row += f" {reported:.2f} |" if reported else (" ~1 |" if n == 2 and "MultiQuadNav" in env_id else " |")
+        rows.append(row)
+    if not rows:
+        return []
+    return [
+        f"### {arm} / {baseline} (final aggregated reward; ratio of the means, its 95% bootstrap interval, two-sided tests)",
+        "",
+        f"| env | n | {arm} mean | {baseline} mean | difference | ratio | 95% CI | Welch p | Mann-Whitney p |"
+        + (" paper's ratio |" if paper else ""),
+        "| --- | ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: |" + (" ---: |" if paper else ""),
+        *rows,
+    ]
 
 
 def plateau_lines(
@@ -200,7 +356,7 @@ def plateau_lines(
         "of the gain) |",
         "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: |",
     ]
-    order = sorted(cells, key=lambda k: (k[0], k[1], CRITIC_ORDER.index(k[2]) if k[2] in CRITIC_ORDER else 9))
+    order = sorted(cells, key=_sort_key)
     for env_id, n, critic in order:
         cell = np.array(cells[(env_id, n, critic)])
         flat = int(np.sum(np.abs(cell[:, 0] - cell[:, 1]) <= tolerance * np.abs(cell[:, 2])))
@@ -211,12 +367,13 @@ def plateau_lines(
     return [*lines, ""]
 
 
-def write_report(root: str | Path, out: str | Path, title: str | None = None) -> Path:
+def write_report(root: str | Path, out: str | Path, title: str | None = None, pool_precisions: bool = False) -> Path:
     """
     ``report.md`` (the tables) and, per env and n, learning curves of the aggregated reward, the similarity and the
     episode length (mean and spread over seeds, one line per critic) and radar plots, under ``out``.
 
     :param title: what the runs are (e.g. the grid's profile), in the report's heading
+    :param pool_precisions: pool runs of different precision in one cell (:func:`summarize`), said in the header
     :return: the path of ``report.md``
     """
     from sb3_multicritic.plots import plot_learning_curves_from_logs, plot_radar
@@ -225,7 +382,7 @@ def write_report(root: str | Path, out: str | Path, title: str | None = None) ->
     runs = collect(root)
     if not runs:
         raise FileNotFoundError(f"No complete run (metrics.json) below {root}")
-    summary = summarize(runs)
+    summary = summarize(runs, root, pool_precisions)
     figures = []
     for env_id, n in sorted({(run["env_id"], run["n_drones"]) for run in runs}):
         by_critic: dict[str, list[list[dict[str, float]]]] = defaultdict(list)
@@ -252,7 +409,14 @@ def write_report(root: str | Path, out: str | Path, title: str | None = None) ->
                 figures.append(
                     plot_radar(early, late, out / "figures" / f"{stem}_{critic}_radar.png", title=f"n = {n}, {critic}")
                 )
-    lines = [f"# Results: {title}" if title else "# Results", "", *setup_lines(runs)]
+    lines = [f"# Results: {title}" if title else "# Results", ""]
+    if any(len(cell["precisions"]) > 1 for cell in summary.values()):
+        lines += [
+            "**Precision pooled**: some cells hold runs of different precisions (the table *Precision and machine of "
+            "each cell* says which); this report was written with `--pool-precisions`.",
+            "",
+        ]
+    lines += setup_lines(runs)
     missing = incomplete(root)
     if missing:  # the tables cover complete runs only: say which are not
         lines += ["## Runs not in the tables", "", *(f"- `{name}`: {why}" for name, why in missing), ""]
@@ -262,6 +426,21 @@ def write_report(root: str | Path, out: str | Path, title: str | None = None) ->
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
     return report
+
+
+def thin_logs(root: str | Path, train_every: int = 10) -> list[Path]:
+    """Thin (:func:`~sb3_multicritic.tools.run_folders.thin_log`) the ``progress.csv`` of every complete run
+    (``metrics.json``) below ``root``, for committing; the report reads the thinned logs as it read the full ones.
+
+    :return: the thinned logs
+    """
+    from sb3_multicritic.tools.run_folders import thin_log
+
+    return [
+        thin_log(log, train_every)
+        for metrics in sorted(Path(root).glob("**/metrics.json"))
+        for log in sorted(metrics.parent.glob("logs/attempt_*/progress.csv"))
+    ]
 
 
 def _run_name(run: dict[str, Any]) -> str:

@@ -105,6 +105,13 @@ class MultiCriticPPO(PPO):
     :param bound_coef: weight of the bound loss, the squared distance by which the Gaussian policy's mean leaves
         the Box action bounds (rl_games' ``bounds_loss_coef``; 0, the default, turns it off). Actions are clipped
         to the bounds, so a mean far outside them explores nothing on that dimension; the loss keeps it near.
+    :param normalize_value: value normalization (MAPPO's ValueNorm, rl_games' ``normalize_value``): a running mean
+        and variance of the returns per value output (:class:`~sb3_multicritic.common.value_norm.ValueNormalizer`,
+        updated with each rollout's returns before the update, alive steps only), the value networks predicting
+        normalized values and the value loss taken in normalized units (value clipping too); GAE, the rollout
+        buffer's values and returns and the logs stay in the reward's units. The statistics are saved with the
+        model. Needs a :class:`~sb3_multicritic.common.policies.MultiCriticPolicy`; every critic mode. False
+        (default): no normalization, and ``critic="single"`` is SB3's PPO bit for bit.
     :param kwargs: every other argument of :class:`stable_baselines3.PPO`, with the same meaning.
         ``normalize_advantage`` normalizes each component's advantage over the minibatch, and ``vf_coef``
         weighs the sum of the per-critic value losses.
@@ -151,6 +158,7 @@ class MultiCriticPPO(PPO):
         n_critics: int | None = None,
         reward_key: str = "reward_vector",
         bound_coef: float = 0.0,
+        normalize_value: bool = False,
         _init_setup_model: bool = True,
     ):
         if critic not in CRITIC_MODES:
@@ -167,6 +175,7 @@ class MultiCriticPPO(PPO):
         if not np.isfinite(bound_coef) or bound_coef < 0:
             raise ValueError(f"bound_coef must be a finite number >= 0, got {bound_coef!r}")
         self.bound_coef = float(bound_coef)
+        self.normalize_value = bool(normalize_value)
         super().__init__(
             policy,
             env,
@@ -216,8 +225,20 @@ class MultiCriticPPO(PPO):
                 f"got {self.action_space} with use_sde={self.use_sde}"
             )
 
+        if self.policy_kwargs.get("normalize_value", self.normalize_value) != self.normalize_value:
+            raise ValueError(
+                f"policy_kwargs normalize_value={self.policy_kwargs['normalize_value']!r} and the algorithm's "
+                f"normalize_value={self.normalize_value!r} disagree: pass normalize_value to MultiCriticPPO only"
+            )
         if issubclass(self.policy_class, MultiCriticPolicy):
             self.policy_kwargs = {**self.policy_kwargs, "critic": self.critic, "n_critics": self.n_critics}
+            if self.normalize_value:  # only then: the policy kwargs of a run without it stay SB3's
+                self.policy_kwargs["normalize_value"] = True
+        elif self.normalize_value:
+            raise TypeError(
+                f"normalize_value=True needs a MultiCriticPolicy (MlpPolicy, CnnPolicy, MultiInputPolicy or a subclass), "
+                f"got {self.policy_class.__name__}"
+            )
         elif self.critic != "single":
             raise TypeError(
                 f"critic={self.critic!r} needs a policy with one value output per reward component, a MultiCriticPolicy "
@@ -626,12 +647,18 @@ class MultiCriticPPO(PPO):
         policy_loss_2 = advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range)
         policy_loss = -_masked_mean(th.min(policy_loss_1, policy_loss_2), unit_mask)
 
+        normalizer = getattr(self.policy, "value_normalizer", None)
+        scale = None if normalizer is None else normalizer.std  # the value loss in normalized units
+        returns = rollout_data.returns
         if clip_range_vf is None:
             values_pred = values
         else:
-            values_pred = rollout_data.old_values + th.clamp(values - rollout_data.old_values, -clip_range_vf, clip_range_vf)
+            bound = clip_range_vf if scale is None else clip_range_vf * scale
+            values_pred = rollout_data.old_values + th.clamp(values - rollout_data.old_values, -bound, bound)
+        if scale is not None:
+            values_pred, returns = values_pred / scale, returns / scale
         value_mask = alive if self.critic != "single" else None
-        critic_losses = self._value_losses(rollout_data.returns, values_pred, value_mask)
+        critic_losses = self._value_losses(returns, values_pred, value_mask)
         value_loss = critic_losses.sum()
 
         if entropy is None:
@@ -678,6 +705,7 @@ class MultiCriticPPO(PPO):
 
         entropy_losses, pg_losses, value_losses, clip_fractions, critic_losses, bound_losses = [], [], [], [], [], []
         use_masks = not self.rollout_buffer.all_alive
+        self._update_value_normalizer(use_masks)
 
         continue_training = True
         for epoch in range(self.n_epochs):
@@ -735,6 +763,20 @@ class MultiCriticPPO(PPO):
         self.logger.record("train/clip_range", clip_range)
         if self.clip_range_vf is not None:
             self.logger.record("train/clip_range_vf", clip_range_vf)
+
+    def _update_value_normalizer(self, use_masks: bool) -> None:
+        """With ``normalize_value``: add the rollout's returns to the value statistics (each output's alive steps)."""
+        normalizer = getattr(self.policy, "value_normalizer", None)
+        if normalizer is None:
+            return
+        buffer = self.rollout_buffer
+        returns = th.as_tensor(buffer.returns.reshape(-1, self.n_value_outputs), device=self.device)
+        mask = None
+        if use_masks and self.critic != "single":
+            mask = th.as_tensor(buffer.alive.reshape(-1, self.n_critics), device=self.device)
+        normalizer.update(returns, mask)
+        self.logger.record("train/value_norm_mean", float(normalizer.mean.mean()))
+        self.logger.record("train/value_norm_std", float(normalizer.std.mean()))
 
     @staticmethod
     def _value_losses(returns: th.Tensor, values_pred: th.Tensor, alive: th.Tensor | None) -> th.Tensor:

@@ -6,8 +6,8 @@ given; ``enjoy`` replays a trained model from the log folder (``--folder``, defa
 
 import sys
 
-from sb3_multicritic.common.cli import run_command
-from sb3_multicritic.common.runtime import keep_freed_memory
+from sb3_multicritic.tools.cli import run_command
+from sb3_multicritic.tools.runtime import keep_freed_memory
 from sb3_multicritic.zoo import default_config, register, validate_config
 
 COMMANDS = ("train", "enjoy", "optimize")

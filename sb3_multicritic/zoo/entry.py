@@ -13,7 +13,9 @@ algorithm's ``gamma``). ``frame_stack`` and ``vec_env_wrapper`` need a VecEnv at
 episode-by-episode evaluation on the Bullet env does not have: they are refused with an error naming the launcher.
 """
 
+import importlib
 import inspect
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -34,12 +36,21 @@ LAUNCHER_ONLY_KEYS = ("frame_stack", "vec_env_wrapper", "normalize_kwargs")
 _NOT_ARGUMENTS = ("n_timesteps", "policy", "env_kwargs", "critic")
 #: Entry values given as Python expressions, in rl_zoo3's format.
 _EXPRESSIONS = ("policy_kwargs", "normalize", "monitor_kwargs")
+#: The repository's zoo_configs/ (editable installs), then the copy a regular install puts under sys.prefix.
+CONFIG_DIRS = (Path(__file__).resolve().parents[2] / "zoo_configs", Path(sys.prefix) / "zoo_configs")
+
+
+def default_config(algo: str) -> Path | None:
+    """The shipped ``zoo_configs/<algo>.yml``, when it exists."""
+    for folder in CONFIG_DIRS:
+        path = folder / f"{algo}.yml"
+        if path.is_file():
+            return path
+    return None
 
 
 def shipped_config(config: str | Path | None) -> str | Path | None:
     """``config`` itself, or the shipped ``zoo_configs/<config>.yml`` when ``config`` is such a name and no file."""
-    from sb3_multicritic.zoo import default_config
-
     if isinstance(config, str) and not Path(config).is_file() and "/" not in config and not config.endswith(".yml"):
         return default_config(config) or config
     return config
@@ -52,18 +63,18 @@ def read_entry(
     The hyperparameter file (``config``, default the shipped ``zoo_configs/mcppo.yml``; None if missing) and the env's
     entry in it (empty if none), the file checked as the zoo launcher checks it (:func:`sb3_multicritic.zoo.validate_config`).
 
-    :param overrides: keys that replace the entry's (rl_zoo3's ``--hyperparams``), checked as the file's are
+    :param overrides: keys that replace the entry's (rl_zoo3's ``--hyperparams``), checked as the file's are; an
+        ``env_kwargs`` override is merged into the entry's (its keys win)
     :raises FileNotFoundError: when ``config`` is given and is no file
     """
-    from sb3_multicritic.zoo import default_config
-
     config = shipped_config(config)
     if config is not None and not Path(config).is_file():
         raise FileNotFoundError(f"No hyperparameter file at {config}")
     path = Path(config) if config is not None else default_config("mcppo")
     entry = validate_config(path, "mcppo").get(env_id) or {} if path else {}
     if overrides:
-        entry = {**entry, **overrides}
+        env_kwargs = {**(entry.get("env_kwargs") or {}), **(overrides.get("env_kwargs") or {})}
+        entry = {**entry, **overrides, **({"env_kwargs": env_kwargs} if env_kwargs else {})}
         validate_entry(f"{path or 'no hyperparameter file'} with the overrides {sorted(overrides)}", env_id, entry, "mcppo")
     return path, entry
 
@@ -113,14 +124,58 @@ def zoo_env_kwargs(env_id: str, config: str | Path | None = None, overrides: dic
     return dict(read_entry(env_id, config, overrides)[1].get("env_kwargs") or {})
 
 
+def classes_with_kwargs(value: Any) -> list[tuple[str, Any, dict[str, Any]]]:
+    """
+    The classes of an entry's ``callback`` or ``env_wrapper`` in rl_zoo3's format (a class path, a
+    ``{class path: keyword arguments}``, or a list of them), imported: ``(path as written, class, kwargs)`` each.
+
+    :raises ValueError: for a value in another format or a path that imports no class
+    """
+    if value is None:
+        return []
+    found = []
+    for item in value if isinstance(value, list) else [value]:
+        if isinstance(item, dict) and len(item) == 1:
+            name, kwargs = next(iter(item.items()))
+        elif isinstance(item, dict):
+            raise ValueError(f"{item!r}: expected one class path with its keyword arguments (check the indentation)")
+        else:
+            name, kwargs = item, {}
+        if isinstance(name, type):
+            found.append((name.__name__, name, dict(kwargs or {})))
+            continue
+        module, _, attribute = str(name).rpartition(".")
+        try:
+            cls = getattr(importlib.import_module(module), attribute)
+        except (ImportError, AttributeError, ValueError):
+            raise ValueError(
+                f"{name!r} is not an importable class path (expected e.g. sb3_multicritic.common.callbacks.InfoRatesCallback)"
+            ) from None
+        found.append((str(name), cls, dict(kwargs or {})))
+    return found
+
+
 def pop_callbacks(hyperparams: dict[str, Any]) -> list["BaseCallback"]:
     """
     Remove the ``callback`` key of an entry from ``hyperparams`` and build its callbacks as rl_zoo3 does (a class
     path, or a list of class paths or ``{class path: keyword arguments}``).
     """
-    from rl_zoo3.utils import get_callback_list
+    return [cls(**kwargs) for _, cls, kwargs in classes_with_kwargs(hyperparams.pop("callback", None))]
 
-    return get_callback_list({"callback": hyperparams.pop("callback", None)})
+
+def wrapper_class(value: Any) -> Any:
+    """The ``env_wrapper`` of an entry as rl_zoo3's ``get_wrapper_class`` builds it: a function wrapping an env in
+    each wrapper in turn, None for none."""
+    wrappers = classes_with_kwargs(value)
+    if not wrappers:
+        return None
+
+    def wrap(env: "gym.Env") -> "gym.Env":
+        for _, cls, kwargs in wrappers:
+            env = cls(env, **kwargs)
+        return env
+
+    return wrap
 
 
 @dataclass
@@ -166,8 +221,6 @@ def training_setup(hyperparams: dict[str, Any]) -> tuple[dict[str, Any], Trainin
     Split the output of :func:`zoo_hyperparams` into the algorithm's arguments and the :class:`TrainingSetup`
     (callbacks and wrappers built here, in the process that trains: run specs carry their class paths).
     """
-    from rl_zoo3.utils import get_wrapper_class
-
     model_kwargs = {key: value for key, value in hyperparams.items() if key not in SETUP_KEYS}
     normalize = hyperparams.get("normalize", False)
     if normalize:  # rl_zoo3: true, or VecNormalize's arguments; the discount is the algorithm's
@@ -179,7 +232,7 @@ def training_setup(hyperparams: dict[str, Any]) -> tuple[dict[str, Any], Trainin
         vectorization_mode=hyperparams.get("vectorization_mode", "sync"),
         info_keys=hyperparams.get("info_keys"),
         normalize=normalize or None,
-        env_wrapper=get_wrapper_class({"env_wrapper": hyperparams.get("env_wrapper")}),
+        env_wrapper=wrapper_class(hyperparams.get("env_wrapper")),
         monitor_kwargs=dict(hyperparams.get("monitor_kwargs") or {}),
         callbacks=pop_callbacks({"callback": hyperparams.get("callback")}),
     )
@@ -221,9 +274,8 @@ def validate_config(path: str | Path, algo: str) -> dict[str, dict[str, Any]]:
     import gymnasium as gym
     import yaml
 
-    from sb3_multicritic.zoo import register
+    import quad_envs  # noqa: F401  (registers the quadcopter env ids)
 
-    register()
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"No hyperparameter file at {path}")
@@ -244,13 +296,12 @@ def validate_entry(where: str | Path, env_id: str, entry: dict[str, Any], algo: 
     :param where: what the entry is, for the errors (its file)
     :raises ValueError: naming ``where``, the env id, the key and what is expected
     """
-    from rl_zoo3 import utils
-
-    parameters = inspect.signature(utils.ALGOS[algo].__init__).parameters
+    algorithm = algorithm_class(algo)
+    parameters = inspect.signature(algorithm.__init__).parameters
     for key, value in entry.items():
         if key not in parameters and key not in ZOO_KEYS:
             raise ValueError(
-                f"{where}: {env_id}: unknown key {key!r}; expected an argument of {utils.ALGOS[algo].__name__} "
+                f"{where}: {env_id}: unknown key {key!r}; expected an argument of {algorithm.__name__} "
                 f"or one of rl_zoo3's keys {sorted(ZOO_KEYS)}"
             )
         default = parameters[key].default if key in parameters else None
@@ -264,6 +315,25 @@ def validate_entry(where: str | Path, env_id: str, entry: dict[str, Any], algo: 
     for key, allowed in (("critic", CRITIC_MODES), ("ratio", RATIO_MODES)):
         if key in entry and key in parameters and entry[key] not in allowed:
             raise ValueError(f"{where}: {env_id}: {key}={entry[key]!r}, expected one of {allowed}")
+
+
+def algorithm_class(algo: str) -> type:
+    """The class of an rl_zoo3 algorithm name: ``mcppo`` (MultiCriticPPO) and ``ppo`` without rl_zoo3, any other
+    through rl_zoo3's ``ALGOS`` (the ``[zoo]`` extra)."""
+    if algo == "mcppo":
+        from sb3_multicritic.ppo_multicritic import MultiCriticPPO
+
+        return MultiCriticPPO
+    if algo == "ppo":
+        from stable_baselines3 import PPO
+
+        return PPO
+    from sb3_multicritic.common.joint_envs import require
+
+    algos = require("rl_zoo3.utils", "zoo").ALGOS
+    if algo not in algos:
+        raise ValueError(f"unknown algorithm {algo!r}: expected mcppo or one of rl_zoo3's {sorted(algos)}")
+    return algos[algo]
 
 
 def _check_info_keys(path: str | Path, env_id: str, entry: dict[str, Any]) -> None:
@@ -282,20 +352,11 @@ def _check_info_keys(path: str | Path, env_id: str, entry: dict[str, Any]) -> No
 
 def _check_callbacks(path: str | Path, env_id: str, callbacks: Any) -> None:
     """Every ``callback`` of an entry an importable class, called with arguments it takes (as rl_zoo3 will)."""
-    import importlib
-
-    if callbacks is None:
-        return
-    for callback in callbacks if isinstance(callbacks, list) else [callbacks]:
-        name, kwargs = next(iter(callback.items())) if isinstance(callback, dict) and len(callback) == 1 else (callback, {})
-        module, _, attribute = str(name).rpartition(".")
-        try:
-            cls = getattr(importlib.import_module(module), attribute)
-        except (ImportError, AttributeError, ValueError):
-            raise ValueError(
-                f"{path}: {env_id}: callback {name!r} is not an importable class path "
-                f"(expected e.g. sb3_multicritic.common.callbacks.BehaviorCloningCallback)"
-            ) from None
+    try:
+        found = classes_with_kwargs(callbacks)
+    except ValueError as error:
+        raise ValueError(f"{path}: {env_id}: callback {error}") from None
+    for name, cls, kwargs in found:
         parameters = inspect.signature(cls.__init__).parameters
         for key in kwargs or {}:
             if key not in parameters:

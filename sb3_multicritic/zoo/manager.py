@@ -1,4 +1,5 @@
-"""rl_zoo3's experiment manager with two more entry keys, ``vectorization_mode`` and ``info_keys``: the training env
+"""rl_zoo3's experiment manager with two more entry keys, ``vectorization_mode`` and ``info_keys``, and
+``--env-kwargs`` merged into the entry's ``env_kwargs`` (rl_zoo3 replaces them whole). The training env
 of an entry with ``vectorization_mode: vector_entry_point`` is the id's batched env (``gymnasium.make_vec(...,
 "vector_entry_point")`` in :class:`~sb3_multicritic.common.vec_env.GymnasiumVecEnv`, whose per-env info dicts get
 the keys ``info_keys``, default all); evaluation envs stay rl_zoo3's (the Bullet env for the quadcopter ids, the
@@ -20,6 +21,18 @@ class ExperimentManager(exp_manager.ExperimentManager):
 
     vectorization_mode = "sync"
     info_keys = None
+
+    def read_hyperparameters(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        """rl_zoo3's, with the command line's ``--env-kwargs`` merged into the entry's ``env_kwargs`` (a key given on
+        the command line wins); the merged settings are the ones trained with and saved in ``config.yml``."""
+        if self.env_kwargs and str(self.config).endswith((".yml", ".yaml")):
+            from sb3_multicritic.zoo.entry import zoo_env_kwargs
+
+            merged = {**zoo_env_kwargs(self.env_name.gym_id, self.config), **self.env_kwargs}
+            self.env_kwargs = merged
+            if self._eval_env_kwargs_args is None:
+                self.eval_env_kwargs = merged
+        return super().read_hyperparameters()
 
     def _preprocess_hyperparams(self, hyperparams: dict[str, Any]) -> Any:
         self.vectorization_mode = hyperparams.pop("vectorization_mode", "sync")
