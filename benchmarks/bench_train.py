@@ -1,5 +1,5 @@
-"""Training throughput: SB3 PPO vs MultiCriticPPO (single, hybrid, multi) side by side, for k agents, and each
-configuration's update-only ceiling.
+"""Training throughput: SB3 PPO vs MultiCriticPPO (single, hybrid, multi, shared) side by side, for k agents, each
+configuration's update-only ceiling and its peak memory.
 
 Every run trains from scratch with the same settings (SB3's PPO defaults and 8 envs unless given), in this one
 process with one torch thread; runs are interleaved (each repeat runs every configuration once) and the table
@@ -15,11 +15,13 @@ core's sgemm rate measured in the same run.
 :class:`~sb3_multicritic.common.policies.MultiCriticPolicy` (SB3's PPO has neither, so it is left out then).
 ``--mixed-precision`` adds each critic mode again with the policy's ``mixed_precision`` (hidden layers in
 bfloat16), side by side with its float32 run, and their ratio.
-Writes ``benchmarks/results/bench_train_<env>.json`` (or ``--output``).
+The peak memory is the process's resident high-water mark over one run (reset before it: Linux ``clear_refs``),
+env and model included. ``--algos`` runs a subset. Writes ``benchmarks/results/bench_train_<env>.json`` (or
+``--output``).
 
     python benchmarks/bench_train.py [--env toy|quad|batched] [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384]
         [--n-envs 8] [--n-steps 2048] [--batch-size 64] [--n-epochs 10] [--arch 64 64] [--shared-actor] [--logging]
-        [--mixed-precision]
+        [--mixed-precision] [--algos single multi shared]
         [--info-keys is_success]
 """
 
@@ -49,6 +51,7 @@ ALGOS = {
     "single": (MultiCriticPPO, dict(critic="single")),
     "hybrid": (MultiCriticPPO, dict(critic="hybrid")),
     "multi": (MultiCriticPPO, dict(critic="multi")),
+    "shared": (MultiCriticPPO, dict(critic="shared")),
 }
 #: With --mixed-precision: each critic mode again with the bfloat16 hidden layers, as "<critic> bf16".
 MIXED = " bf16"
@@ -88,6 +91,26 @@ def update_flops(model) -> float:
     return counter.get_total_flops() * minibatches
 
 
+def reset_peak_memory() -> None:
+    """Reset the process's peak resident memory (Linux: ``/proc/self/clear_refs``), so that the next run's peak is its
+    own; a no-op elsewhere."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        pass
+
+
+def peak_memory_mib() -> float:
+    """The process's peak resident memory since :func:`reset_peak_memory` (``VmHWM``), MiB; NaN where unknown."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float("nan")
+
+
 def sgemm_gflops(rows: int = 2048, width: int = 256, repeats: int = 30) -> float:
     """The core's float32 matrix-product rate now: a (rows, width) x (width, width) product, median of ``repeats``."""
     a, b = th.randn(rows, width), th.randn(width, width)
@@ -113,9 +136,10 @@ def steps_per_second(
 ) -> tuple[float, float]:
     """
     Steps/s of one ``learn(timesteps)`` from a fresh model (model construction excluded), its update-only ceiling,
-    and the update's GFLOP/s.
+    the update's GFLOP/s and the process's peak resident memory during the run (MiB; env and model included).
     """
     settings = dict(settings)
+    reset_peak_memory()
     env = make_env(env_name, n_agents, settings.pop("n_envs"), seed, settings.pop("info_keys", None))
     model = algo_class("MlpPolicy", env, seed=seed, **settings, **algo_kwargs)
     callback = None
@@ -130,8 +154,9 @@ def steps_per_second(
     model.train()  # the last rollout again: the update alone
     update = time.perf_counter() - start
     gflops = update_flops(model) / update / 1e9
+    peak = peak_memory_mib()
     env.close()
-    return model.num_timesteps / elapsed, model.n_steps * model.n_envs / update, gflops
+    return model.num_timesteps / elapsed, model.n_steps * model.n_envs / update, gflops, peak
 
 
 def main() -> None:
@@ -151,6 +176,9 @@ def main() -> None:
         "--shared-actor", action="store_true", help="MultiCriticPolicy's parameter-shared actor (drops SB3's PPO)"
     )
     parser.add_argument("--logging", action="store_true", help=f"also run {LOGGED!r}")
+    parser.add_argument(
+        "--algos", nargs="+", choices=list(ALGOS), default=None, help="the configurations to run (default: all)"
+    )
     parser.add_argument("--mixed-precision", action="store_true", help="also run each critic mode with mixed_precision=True")
     parser.add_argument(
         "--info-keys", nargs="*", default=None, help="with --env batched: the info keys of the per-env dicts (default: all)"
@@ -168,13 +196,18 @@ def main() -> None:
     if args.shared_actor:
         policy_kwargs["shared_actor"] = True
 
-    algos = {name: (cls, dict(kwargs)) for name, (cls, kwargs) in ALGOS.items() if not (args.shared_actor and cls is PPO)}
+    chosen = args.algos or list(ALGOS)
+    algos = {
+        name: (cls, dict(kwargs))
+        for name, (cls, kwargs) in ALGOS.items()
+        if name in chosen and not (args.shared_actor and cls is PPO)
+    }
     for _, kwargs in algos.values():
         if policy_kwargs:
             kwargs["policy_kwargs"] = policy_kwargs
     configs = {name: (algo_class, algo_kwargs, False) for name, (algo_class, algo_kwargs) in algos.items()}
     if args.mixed_precision:
-        for critic in ("single", "hybrid", "multi"):
+        for critic in [name for name in ("single", "hybrid", "multi", "shared") if name in configs]:
             kwargs = dict(configs[critic][1])
             kwargs["policy_kwargs"] = dict(kwargs.get("policy_kwargs", {}), mixed_precision=True)
             configs[critic + MIXED] = (MultiCriticPPO, kwargs, False)
@@ -182,7 +215,7 @@ def main() -> None:
         configs[LOGGED] = (MultiCriticPPO, dict(configs["multi"][1]), True)
     mixed = [name for name in configs if name.endswith(MIXED)]
     reference = next(iter(configs))
-    samples: dict[tuple[int, str], list[tuple[float, float, float]]] = {(k, name): [] for k in args.agents for name in configs}
+    samples: dict[tuple[int, str], list[tuple[float, ...]]] = {(k, name): [] for k in args.agents for name in configs}
     sgemm = []
     for repeat in range(args.repeats):
         sgemm.append(sgemm_gflops())
@@ -207,6 +240,8 @@ def main() -> None:
         table.add_column(f"{name} ceiling (of it)", justify="right")
     for name in configs:
         table.add_column(f"{name} update GFLOP/s (of sgemm)", justify="right")
+    for name in configs:
+        table.add_column(f"{name} peak MiB", justify="right")
     for name in mixed:
         table.add_column(f"{name} / {name.removesuffix(MIXED)}", justify="right")
     if args.logging:
@@ -216,6 +251,7 @@ def main() -> None:
         medians = {name: float(np.median([sample[0] for sample in samples[(k, name)]])) for name in configs}
         ceilings = {name: float(np.median([sample[1] for sample in samples[(k, name)]])) for name in configs}
         gflops = {name: float(np.median([sample[2] for sample in samples[(k, name)]])) for name in configs}
+        peaks = {name: float(np.median([sample[3] for sample in samples[(k, name)]])) for name in configs}
         ratios = {name: medians[name] / medians[reference] for name in list(configs)[1:]}
         row = dict(
             n_agents=k,
@@ -224,6 +260,7 @@ def main() -> None:
             ratios=ratios,
             update_ceiling_steps_per_s=ceilings,
             update_gflops=gflops,
+            peak_memory_mib=peaks,
             of_ceiling={name: medians[name] / ceilings[name] for name in configs},
             samples={name: samples[(k, name)] for name in configs},
         )
@@ -232,6 +269,7 @@ def main() -> None:
             *(f"{ratios[name]:.2f}x" for name in ratios),
             *(f"{ceilings[name]:,.0f} ({medians[name] / ceilings[name]:.0%})" for name in configs),
             *(f"{gflops[name]:.1f} ({gflops[name] / np.median(sgemm):.0%})" for name in configs),
+            *(f"{peaks[name]:,.0f}" for name in configs),
         ]
         row["mixed_precision_ratios"] = {name: medians[name] / medians[name.removesuffix(MIXED)] for name in mixed}
         cells.extend(f"{ratio:.2f}x" for ratio in row["mixed_precision_ratios"].values())

@@ -118,7 +118,7 @@ def test_action_that_cannot_be_split_equally_or_bad_n_critics():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        (dict(critic="dual"), r"Unknown critic 'dual': expected one of \('single', 'hybrid', 'multi'\)"),
+        (dict(critic="dual"), r"Unknown critic 'dual': expected one of \('single', 'hybrid', 'multi', 'shared'\)"),
         (dict(ratio="per_step"), r"Unknown ratio 'per_step': expected one of \('joint', 'per_agent', 'per_dim'\)"),
     ],
 )

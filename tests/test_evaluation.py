@@ -184,7 +184,9 @@ def test_an_rl_zoo3_log_folder_gives_the_env_and_its_arguments(tmp_path, capsys)
         + ["-params", "n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1", "callback:[]"]
     )
     (model,) = tmp_path.glob("mcppo/*/*.zip")
-    capsys.readouterr()
+    printed = capsys.readouterr().out
+    evaluation = next(line for line in printed.splitlines() if line.startswith("eval_env_kwargs="))
+    assert "'collision_mode': 'end'" in evaluation and "'swap_probability': 0.0" in evaluation  # the task's settings
     main([str(model), "--episodes", "1"])
     assert "at_target_rate" in capsys.readouterr().out
     env_id, env_kwargs = saved_env(model)

@@ -603,3 +603,21 @@ def test_the_report_regenerates_the_same_tables_from_the_thinned_logs(tmp_path):
                 k: v for k, v in kept.items() if not k.startswith("train/")
             }  # every row of the steps and rollout/* columns, as logged
             assert (kept == row) if index % 3 == 0 or index == len(rows) - 1 else not any(k.startswith("train/") for k in kept)
+
+
+def test_a_grid_takes_one_hyperparameter_file_per_critic(tmp_path, capsys):
+    from sb3_multicritic.experiments.__main__ import main
+
+    env_id = "quad_envs/MultiQuadNav-v0"
+    files = {}
+    for critic, epochs in (("single", 3), ("multi", 7)):
+        files[critic] = tmp_path / f"fair_{critic}.yml"
+        files[critic].write_text(f"{env_id}:\n  n_epochs: {epochs}\n  env_kwargs:\n    observe_neighbors: 1\n")
+    specs = grid(env_id, [2], ["single", "multi"], 1, 100, config=files)
+    assert {spec.critic: spec.hyperparams["n_epochs"] for spec in specs} == {"single": 3, "multi": 7}
+    assert all(spec.env_kwargs == {"observe_neighbors": 1} for spec in specs)
+    with pytest.raises(ValueError, match=r"one for every critic of the grid: none for \['hybrid'\]"):
+        grid(env_id, [2], ["single", "multi", "hybrid"], 1, 100, config=files)
+    with pytest.raises(SystemExit):
+        main(["run", "--root", str(tmp_path / "r"), "--conf-file", f"solo={files['single']}", "--seeds", "1"])
+    assert "--conf-file takes one file or CRITIC=FILE pairs" in capsys.readouterr().err

@@ -111,7 +111,7 @@ def test_unknown_command():
         ({"n_timesteps": 100, "critc": "multi"}, r"bad.yml: sb3_multicritic/MultiAgentGoal-v0: unknown key 'critc'"),
         ({"n_timesteps": 100, "n_steps": "many"}, r"n_steps='many' has type str, expected int"),
         ({"n_timesteps": 100, "gamma": True}, r"gamma=True has type bool, expected float"),
-        ({"n_timesteps": 100, "critic": "dual"}, r"critic='dual', expected one of \('single', 'hybrid', 'multi'\)"),
+        ({"n_timesteps": 100, "critic": "dual"}, r"critic='dual', expected one of \('single', 'hybrid', 'multi', 'shared'\)"),
         (
             {"callback": [{"sb3_multicritic.common.callbacks.BehaviorCloningCallback": {"expert_step": 10}}]},
             r"callback sb3_multicritic.common.callbacks.BehaviorCloningCallback: unknown argument 'expert_step'; "

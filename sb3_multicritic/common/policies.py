@@ -299,6 +299,34 @@ class AgentwiseMLP(nn.Module):
         return self.net(slots).flatten(start_dim=-2)
 
 
+class SharedCritic(nn.Module):
+    """
+    One value network shared by the agents (IPPO's shared value, MAPPO with agent-specific inputs): ``body`` maps
+    each agent's slot of the joint input to a latent code (an :class:`AgentwiseMLP` or a :class:`NeighborSetMLP`)
+    and one linear head gives that agent's value. ``(batch, n_agents * slot_dim)`` to ``(batch, n_agents)``; its
+    parameters do not depend on the number of agents.
+
+    :param body: the per-slot network, with ``n_agents`` and ``out_dim`` attributes
+    :param mixed_precision: the body under :func:`hidden_autocast` (the head in float32)
+    """
+
+    def __init__(self, body: nn.Module, mixed_precision: bool = False):
+        super().__init__()
+        self.body, self.mixed_precision = body, mixed_precision
+        self.n_agents, self.latent_dim = int(body.n_agents), int(body.out_dim)  # type: ignore[arg-type]
+        self.head = nn.Linear(self.latent_dim, 1)
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        """
+        :param features: (batch, n_agents * slot_dim), the agents' slots in order
+        :return: values of shape (batch, n_agents), agent i's from its own slot
+        """
+        with hidden_autocast(features.device, self.mixed_precision):
+            latent = self.body(features)
+        latent = latent.float().reshape(*features.shape[:-1], self.n_agents, self.latent_dim)
+        return self.head(latent).squeeze(-1)
+
+
 POOLINGS = ("max", "mean", "sum")
 
 
@@ -375,12 +403,17 @@ def _normalize_critic_net_arch(critic_net_arch: Any, n_critics: int) -> list[int
 _NEIGHBOR_ENCODER_KEYS = ("own_dim", "item_dim", "net_arch", "pooling")
 
 
-def _normalize_neighbor_encoder(neighbor_encoder: dict[str, Any] | None, shared_actor: bool) -> dict[str, Any] | None:
-    """Validate ``neighbor_encoder`` and fill in its defaults (``net_arch`` [64], ``pooling`` "max")."""
+def _normalize_neighbor_encoder(neighbor_encoder: dict[str, Any] | None, per_slot: bool) -> dict[str, Any] | None:
+    """Validate ``neighbor_encoder`` and fill in its defaults (``net_arch`` [64], ``pooling`` "max").
+
+    :param per_slot: whether a network runs on the agents' slots (``shared_actor`` or ``critic="shared"``)
+    """
     if neighbor_encoder is None:
         return None
-    if not shared_actor:
-        raise ValueError("neighbor_encoder is part of the shared actor: it needs shared_actor=True")
+    if not per_slot:
+        raise ValueError(
+            "neighbor_encoder encodes the neighbours in an agent's slot: it needs shared_actor=True or critic='shared'"
+        )
     if not isinstance(neighbor_encoder, dict):
         raise ValueError(f"neighbor_encoder must be a dict with keys {_NEIGHBOR_ENCODER_KEYS}, got {neighbor_encoder!r}")
     unknown = sorted(set(neighbor_encoder) - set(_NEIGHBOR_ENCODER_KEYS))
@@ -399,19 +432,23 @@ def _normalize_neighbor_encoder(neighbor_encoder: dict[str, Any] | None, shared_
     }
 
 
-def _check_agent_slots(observation_space: spaces.Space, action_space: spaces.Space, n_agents: int) -> None:
-    """Refuse ``shared_actor`` where the observation or the action does not split into ``n_agents`` equal slots."""
+def _check_agent_slots(
+    observation_space: spaces.Space, action_space: spaces.Space | None, n_agents: int, what: str = "shared_actor"
+) -> None:
+    """Refuse ``what`` (``shared_actor``, or ``critic='shared'`` with ``action_space`` None) where the observation or
+    the action does not split into ``n_agents`` equal slots."""
     if n_agents < 2:
-        raise ValueError(f"shared_actor needs one slot per agent and at least 2 agents (n_critics), got n_critics={n_agents}")
-    if not isinstance(action_space, spaces.Box):
-        raise ValueError(f"shared_actor needs a Box action space, got {action_space}")
+        raise ValueError(f"{what} needs one slot per agent and at least 2 agents (n_critics), got n_critics={n_agents}")
+    if action_space is not None and not isinstance(action_space, spaces.Box):
+        raise ValueError(f"{what} needs a Box action space, got {action_space}")
     if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
-        raise ValueError(f"shared_actor needs a flat Box observation space, got {observation_space}")
-    for name, size in (("observation", observation_space.shape[0]), ("action", get_action_dim(action_space))):
+        raise ValueError(f"{what} needs a flat Box observation space, got {observation_space}")
+    sizes = [("observation", observation_space.shape[0])]
+    if action_space is not None:
+        sizes.append(("action", get_action_dim(action_space)))
+    for name, size in sizes:
         if size % n_agents:
-            raise ValueError(
-                f"shared_actor: the {name} has {size} values, which do not split into {n_agents} equal agent slots"
-            )
+            raise ValueError(f"{what}: the {name} has {size} values, which do not split into {n_agents} equal agent slots")
 
 
 class MultiCriticPolicy(ActorCriticPolicy):
@@ -423,9 +460,12 @@ class MultiCriticPolicy(ActorCriticPolicy):
     - ``"single"``: SB3's value network, one output (identical to ``ActorCriticPolicy``);
     - ``"hybrid"``: one value network (``net_arch["vf"]``) with a head of ``n_critics`` outputs;
     - ``"multi"``: ``n_critics`` independent value networks on the features, as a batched
-      :class:`EnsembleCritic` when they share ``critic_net_arch``, a :class:`CriticList` otherwise.
+      :class:`EnsembleCritic` when they share ``critic_net_arch``, a :class:`CriticList` otherwise;
+    - ``"shared"``: one value network (``critic_net_arch``) applied to each agent's slot of the observation, one
+      value per agent (a :class:`SharedCritic`; the slot contract of ``shared_actor``, with ``neighbor_encoder``
+      when given). Its parameters do not grow with ``n_critics``.
 
-    :param critic: ``"single"``, ``"hybrid"`` or ``"multi"``
+    :param critic: ``"single"``, ``"hybrid"``, ``"multi"`` or ``"shared"``
     :param n_critics: number of reward components (value outputs of hybrid and multi)
     :param critic_net_arch: hidden sizes of each value network of ``"multi"``: one list for all critics
         or one list per critic. Defaults to ``net_arch["vf"]``.
@@ -435,7 +475,8 @@ class MultiCriticPolicy(ActorCriticPolicy):
         ``n_critics`` equal slots, the observation as the agents' slots in order (for the quadcopter fleets:
         ``observe_neighbors`` >= 1, so that a drone's slot shows the others). The critics are unchanged. With
         ``use_sde`` the noise is an :class:`AgentwiseStateDependentNoiseDistribution`.
-    :param neighbor_encoder: with ``shared_actor``, a permutation-invariant encoder of the items (neighbours)
+    :param neighbor_encoder: with ``shared_actor`` (and for ``critic="shared"``'s network, which then has one of its
+        own), a permutation-invariant encoder of the items (neighbours)
         after each agent's own features (a :class:`NeighborSetMLP`): a dict with ``own_dim`` and ``item_dim``
         (for the quadcopter fleets with ``observe_neighbors``: 15 and 6), ``net_arch`` (the item encoder's
         hidden sizes, default ``[64]``) and ``pooling`` (``"max"``, the default, ``"mean"`` or ``"sum"``).
@@ -481,10 +522,14 @@ class MultiCriticPolicy(ActorCriticPolicy):
         self.critic_net_arch = _normalize_critic_net_arch(critic_net_arch, self.n_critics)
         if critic == "hybrid" and isinstance(self.critic_net_arch[0], list):
             raise ValueError("critic='hybrid' has one value network: critic_net_arch must be a single list of layer sizes")
+        if critic == "shared" and isinstance(self.critic_net_arch[0], list):
+            raise ValueError("critic='shared' has one value network: critic_net_arch must be a single list of layer sizes")
         self.shared_actor = bool(shared_actor)
         if self.shared_actor:
             _check_agent_slots(observation_space, action_space, self.n_critics)
-        self.neighbor_encoder = _normalize_neighbor_encoder(neighbor_encoder, self.shared_actor)
+        if critic == "shared":
+            _check_agent_slots(observation_space, None, self.n_critics, what="critic='shared'")
+        self.neighbor_encoder = _normalize_neighbor_encoder(neighbor_encoder, self.shared_actor or critic == "shared")
         self.mixed_precision = bool(mixed_precision)
         self.normalize_value = bool(normalize_value)
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, *args, **kwargs)
@@ -512,7 +557,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         pi_arch, vf_arch = (
             (net_arch.get("pi", []), net_arch.get("vf", [])) if isinstance(net_arch, dict) else (net_arch, net_arch)
         )
-        if self.critic == "multi":
+        if self.critic in ("multi", "shared"):
             vf_arch = []  # the value networks live in ``value_net``; the extractor only feeds them the features
         elif self.critic == "hybrid":
             vf_arch = self.critic_net_arch
@@ -527,23 +572,27 @@ class MultiCriticPolicy(ActorCriticPolicy):
             device=self.device,
         )
         if self.shared_actor:
-            slot_dim = self.features_dim // self.n_critics
-            if self.neighbor_encoder is None:
-                actor: nn.Module = AgentwiseMLP(self.n_critics, slot_dim, pi_arch, activation_fn)
-            else:
-                encoder = self.neighbor_encoder
-                actor = NeighborSetMLP(
-                    self.n_critics,
-                    slot_dim,
-                    encoder["own_dim"],
-                    encoder["item_dim"],
-                    encoder["net_arch"],
-                    encoder["pooling"],
-                    pi_arch,
-                    activation_fn,
-                )
+            actor = self._slot_network(pi_arch, activation_fn)
             self.mlp_extractor.policy_net = actor.to(self.device)
             self.mlp_extractor.latent_dim_pi = self.n_critics * actor.out_dim
+
+    def _slot_network(self, net_arch: list[int], activation_fn: type[nn.Module]) -> nn.Module:
+        """One network applied to each agent's slot of the features: an :class:`AgentwiseMLP`, or a
+        :class:`NeighborSetMLP` with ``neighbor_encoder`` (the shared actor's body, and the shared critic's)."""
+        slot_dim = self.features_dim // self.n_critics
+        if self.neighbor_encoder is None:
+            return AgentwiseMLP(self.n_critics, slot_dim, net_arch, activation_fn)
+        encoder = self.neighbor_encoder
+        return NeighborSetMLP(
+            self.n_critics,
+            slot_dim,
+            encoder["own_dim"],
+            encoder["item_dim"],
+            encoder["net_arch"],
+            encoder["pooling"],
+            net_arch,
+            activation_fn,
+        )
 
     def _build(self, lr_schedule: Schedule) -> None:
         if self.shared_actor and self.use_sde:
@@ -576,7 +625,13 @@ class MultiCriticPolicy(ActorCriticPolicy):
 
     def _build_value_net(self) -> None:
         latent_dim_vf = self.mlp_extractor.latent_dim_vf
-        if self.critic == "hybrid":
+        if self.critic == "shared":
+            body = self._slot_network(list(self.critic_net_arch), hidden_activation(self.activation_fn, self.mixed_precision))
+            self.value_net = SharedCritic(body, self.mixed_precision)
+            if self.ortho_init:
+                body.apply(partial(self.init_weights, gain=np.sqrt(2)))
+                self.value_net.head.apply(partial(self.init_weights, gain=1))
+        elif self.critic == "hybrid":
             self.value_net = nn.Linear(latent_dim_vf, self.n_critics)
             if self.ortho_init:
                 self.value_net.apply(lambda module: self.init_weights(module, gain=1))
@@ -633,4 +688,5 @@ __all__ = [
     "MultiCriticMultiInputPolicy",
     "MultiCriticPolicy",
     "NeighborSetMLP",
+    "SharedCritic",
 ]

@@ -5,8 +5,9 @@ from typing import Literal, NamedTuple, get_args
 import torch as th
 from stable_baselines3.common.type_aliases import TensorDict
 
-#: ``critic``: one value on the summed reward, one network with a value per component, or one network per component.
-CriticMode = Literal["single", "hybrid", "multi"]
+#: ``critic``: one value on the summed reward, one network with a value per component, one network per component, or
+#: one network shared by the agents and applied to each agent's slot of the observation (a value per agent).
+CriticMode = Literal["single", "hybrid", "multi", "shared"]
 #: ``ratio``: the PPO ratio over the whole action, per agent's slice, or per action dimension.
 RatioMode = Literal["joint", "per_agent", "per_dim"]
 CRITIC_MODES: tuple[CriticMode, ...] = get_args(CriticMode)

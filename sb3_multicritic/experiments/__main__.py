@@ -8,6 +8,7 @@ python -m sb3_multicritic.experiments run --profile quick --root results/wind --
 python -m sb3_multicritic.experiments run --profile paper --root results/paper --backend ray --ray-address auto
 python -m sb3_multicritic.experiments report --root results/quick --out docs/results
 python -m sb3_multicritic.experiments thin --root results/quick
+python -m sb3_multicritic.experiments tune --critic multi   (the fair comparison's study of one arm; needs [zoo])
 """
 
 import argparse
@@ -20,6 +21,8 @@ from rich.table import Table
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
 from sb3_multicritic.experiments.grid import PROFILES, grid, run_grid
 from sb3_multicritic.experiments.report import thin_logs, write_report
+from sb3_multicritic.experiments.tuning import TUNING, study_name
+from sb3_multicritic.experiments.tuning import tune as tune_study
 from sb3_multicritic.tools.cli import add_debug_flag, parse_key_values, run_command
 
 
@@ -40,8 +43,10 @@ def main(argv: list[str] | None = None) -> None:
     run.add_argument(
         "-conf",
         "--conf-file",
-        type=Path,
-        help="hyperparameter file of the runs (default: the profile's, the shipped zoo_configs/mcppo_from_scratch.yml)",
+        nargs="+",
+        metavar="FILE | CRITIC=FILE",
+        help="hyperparameter file of the runs (default: the profile's, the shipped zoo_configs/mcppo_from_scratch.yml), "
+        "or one per critic (e.g. single=zoo_configs/fair_single.yml multi=zoo_configs/fair_multi.yml)",
     )
     run.add_argument(
         "-params",
@@ -68,6 +73,10 @@ def main(argv: list[str] | None = None) -> None:
     report.add_argument(
         "--pool-precisions", action="store_true", help="pool runs of different precision in one cell (said in the header)"
     )
+    tune = commands.add_parser("tune", help="run or continue one arm's Optuna study (the fair comparison's tuning)")
+    tune.add_argument("--critic", choices=CRITIC_MODES, required=True)
+    for key, value in TUNING.items():
+        tune.add_argument(f"--{key.replace('_', '-')}", type=type(value), default=value, help=f"default: {value}")
     thin = commands.add_parser("thin", help="lean logs of the complete runs, for committing (progress.csv -> .csv.gz)")
     thin.add_argument("--root", type=Path, required=True)
     thin.add_argument("--train-every", type=int, default=10, help="keep the train/* columns in every k-th row")
@@ -88,6 +97,14 @@ def main(argv: list[str] | None = None) -> None:
     if args.command == "report":
         console.print(f"wrote {write_report(args.root, args.out, args.title, args.pool_precisions)}")
         return
+    if args.command == "tune":
+        settings = {key: getattr(args, key) for key in TUNING}
+        for key in ("n_drones", "trials", "timesteps", "eval_episodes", "n_evaluations"):
+            if settings[key] < 1:
+                parser.error(f"--{key.replace('_', '-')} must be a positive integer, got {settings[key]}")
+        counts = tune_study(args.critic, **settings)
+        console.print(f"study {study_name(args.critic)} in {args.storage}: {counts}")
+        return
     if args.command == "thin":
         if args.train_every < 1:
             parser.error(f"--train-every must be a positive integer, got {args.train_every}")
@@ -99,7 +116,7 @@ def main(argv: list[str] | None = None) -> None:
     for key in overrides:
         settings[key] = getattr(args, key)
     if args.conf_file is not None:
-        settings["config"] = args.conf_file
+        settings["config"] = conf_files(args.conf_file, parser.error)
     hyperparams = parse_key_values(args.hyperparams, "--hyperparams")
     env_kwargs = parse_key_values(args.env_kwargs, "--env-kwargs")
     if env_kwargs:
@@ -127,6 +144,16 @@ def main(argv: list[str] | None = None) -> None:
     console.print(dict(Counter(result["status"] for result in results)))
     if any(result["status"] in ("failed", "busy") for result in results):
         raise SystemExit(1)
+
+
+def conf_files(values: list[str], error) -> str | dict[str, str]:
+    """``--conf-file``: one file, or ``critic=file`` pairs (one per critic)."""
+    if len(values) == 1 and "=" not in values[0]:
+        return values[0]
+    pairs = dict(value.split("=", 1) for value in values if "=" in value)
+    if len(pairs) != len(values) or not set(pairs) <= set(CRITIC_MODES):
+        error(f"--conf-file takes one file or CRITIC=FILE pairs with critics among {CRITIC_MODES}, got {values}")
+    return pairs
 
 
 if __name__ == "__main__":

@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 from sb3_multicritic.common.checkpoints import write_json_atomically
-from sb3_multicritic.common.type_aliases import CRITIC_MODES
 from sb3_multicritic.zoo.entry import training_setup, zoo_env_kwargs, zoo_hyperparams
 
 #: Every profile trains the from-scratch entry (``zoo_configs/mcppo_from_scratch.yml``, on the batched env) with the
@@ -34,7 +33,9 @@ from sb3_multicritic.zoo.entry import training_setup, zoo_env_kwargs, zoo_hyperp
 #: ``local`` is the paper's fleets at the entry's own budget, 6M steps per run (where its 4-drone curves flatten),
 #: about 22 hours of that machine with two workers, run over several sessions; ``paper`` is the paper's own budget
 #: (8 seeds of 150K episodes, at most 240 steps each: 36M steps per run), for a cluster.
-_FROM_SCRATCH = dict(env_id="quad_envs/MultiQuadNav-v0", critics=list(CRITIC_MODES), config="mcppo_from_scratch")
+#: The paper's three critics; ``--critics shared`` adds the parameter-shared one.
+PAPER_CRITICS = ["single", "hybrid", "multi"]
+_FROM_SCRATCH = dict(env_id="quad_envs/MultiQuadNav-v0", critics=PAPER_CRITICS, config="mcppo_from_scratch")
 _PAPER_FLEETS = [2, 3, 4, 5, 6, 7, 10, 14]
 PROFILES: dict[str, dict[str, Any]] = {
     "quick": dict(_FROM_SCRATCH, n_drones=[2, 4, 6], seeds=5, timesteps=500_000, eval_episodes=20),
@@ -73,7 +74,7 @@ def grid(
     eval_episodes: int = 10,
     env_kwargs: dict[str, Any] | None = None,
     from_scratch: bool = False,
-    config: str | Path | None = None,
+    config: str | Path | dict[str, str | Path] | None = None,
     overrides: dict[str, Any] | None = None,
 ) -> list[RunSpec]:
     """
@@ -84,10 +85,12 @@ def grid(
     :param env_kwargs: env arguments besides ``n_drones``; default: that entry's ``env_kwargs``
     :param from_scratch: drop the ``callback`` key (the navigation entry's warm start by behavior cloning)
     :param config: the hyperparameter file of the defaults (e.g. ``zoo_configs/mcppo_from_scratch.yml``), or the
-        name of a shipped one (``"mcppo_from_scratch"``)
+        name of a shipped one (``"mcppo_from_scratch"``); or one per critic, ``{critic: file}`` (each arm's tuned
+        entry), which must name every critic of the grid
     :param overrides: keys that replace the entry's (rl_zoo3's ``--hyperparams``, e.g. ``{"ratio": "per_dim"}``;
         ``env_kwargs`` is merged into the entry's, its keys winning), checked as the file's are; not the grid's own axes
-    :raises ValueError: for an override of ``critic`` or ``n_timesteps`` (the grid's ``critics``, ``timesteps``)
+    :raises ValueError: for an override of ``critic`` or ``n_timesteps`` (the grid's ``critics``, ``timesteps``), or
+        a ``config`` per critic that misses a critic of the grid
     """
     axes = sorted(set(overrides or {}) & {"critic", "n_timesteps", "policy"})
     if axes:
@@ -95,12 +98,19 @@ def grid(
             f"the grid sets {', '.join(axes)} itself (critic: its critics; n_timesteps: its timesteps; policy: "
             "MlpPolicy), so an override cannot: use --critics or --timesteps"
         )
-    hyperparams = zoo_hyperparams(env_id, config, overrides) if hyperparams is None else hyperparams
-    if from_scratch:
-        hyperparams = {key: value for key, value in hyperparams.items() if key != "callback"}
-    env_kwargs = zoo_env_kwargs(env_id, config, overrides) if env_kwargs is None else env_kwargs
+    configs = config if isinstance(config, dict) else {critic: config for critic in critics}
+    missing = [critic for critic in critics if critic not in configs]
+    if missing:
+        raise ValueError(f"a hyperparameter file per critic needs one for every critic of the grid: none for {missing}")
+    recipes = {}
+    for critic in critics:
+        recipe = zoo_hyperparams(env_id, configs[critic], overrides) if hyperparams is None else hyperparams
+        if from_scratch:
+            recipe = {key: value for key, value in recipe.items() if key != "callback"}
+        kwargs = zoo_env_kwargs(env_id, configs[critic], overrides) if env_kwargs is None else env_kwargs
+        recipes[critic] = (recipe, kwargs)
     return [
-        RunSpec(env_id, n, critic, seed, int(timesteps), hyperparams, eval_episodes, env_kwargs)
+        RunSpec(env_id, n, critic, seed, int(timesteps), recipes[critic][0], eval_episodes, recipes[critic][1])
         for seed in range(seeds)
         for n in n_drones
         for critic in critics

@@ -92,7 +92,9 @@ class MultiCriticPPO(PPO):
     :param policy: the policy model (``"MlpPolicy"``, ``"CnnPolicy"``, ``"MultiInputPolicy"`` or a class)
     :param env: the environment (an id, a Gymnasium env or a VecEnv)
     :param critic: ``"single"`` (one critic on the summed reward: exactly SB3's PPO), ``"hybrid"`` (one critic
-        with one value output per component) or ``"multi"`` (one critic network per component)
+        with one value output per component), ``"multi"`` (one critic network per component, each on the joint
+        observation) or ``"shared"`` (one critic network applied to each agent's slot of the observation: a value
+        per agent from parameters that do not grow with the number of agents; needs an observation of equal slots)
     :param ratio: granularity of the probability ratio: ``"joint"`` (SB3's, advantage summed over components),
         ``"per_agent"`` (product over each agent's dimensions) or ``"per_dim"`` (one ratio per action dimension,
         the paper's surrogate). Default: ``"joint"`` for single, ``"per_dim"`` otherwise; a single critic with

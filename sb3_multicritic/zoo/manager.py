@@ -1,5 +1,8 @@
 """rl_zoo3's experiment manager with two more entry keys, ``vectorization_mode`` and ``info_keys``, and
-``--env-kwargs`` merged into the entry's ``env_kwargs`` (rl_zoo3 replaces them whole). The training env
+``--env-kwargs`` merged into the entry's ``env_kwargs`` (rl_zoo3 replaces them whole), and evaluation envs (the
+EvalCallback's, the Optuna trials') built with the task's evaluation settings
+(:func:`~sb3_multicritic.common.evaluation.evaluation_env_kwargs`: for the fleets, collisions end the episode and no
+head-on starts) unless ``--eval-env-kwargs`` is given. The training env
 of an entry with ``vectorization_mode: vector_entry_point`` is the id's batched env (``gymnasium.make_vec(...,
 "vector_entry_point")`` in :class:`~sb3_multicritic.common.vec_env.GymnasiumVecEnv`, whose per-env info dicts get
 the keys ``info_keys``, default all); evaluation envs stay rl_zoo3's (the Bullet env for the quadcopter ids, the
@@ -10,6 +13,7 @@ from typing import Any
 from rl_zoo3 import exp_manager
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_multicritic.common.evaluation import evaluation_env_kwargs
 from sb3_multicritic.common.vec_env import VECTORIZATION_MODES, make_vec_env_from_id, naming_env_kwargs
 
 
@@ -42,7 +46,10 @@ class ExperimentManager(exp_manager.ExperimentManager):
                 f"{self.env_name.gym_id}: vectorization_mode={self.vectorization_mode!r}, "
                 f"expected one of {VECTORIZATION_MODES}"
             )
-        return super()._preprocess_hyperparams(hyperparams)
+        result = super()._preprocess_hyperparams(hyperparams)  # env_kwargs: the entry's, merged with --env-kwargs
+        given = self._eval_env_kwargs_args  # else the task's evaluation settings
+        self.eval_env_kwargs = dict(given) if given else evaluation_env_kwargs(self.env_name.gym_id, self.env_kwargs)
+        return result
 
     def create_envs(self, n_envs: int, eval_env: bool = False, no_log: bool = False) -> VecEnv:
         if eval_env or self.vectorization_mode == "sync":

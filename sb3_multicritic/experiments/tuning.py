@@ -1,0 +1,180 @@
+"""
+Equal tuning: the same Optuna study for every critic, through the zoo launcher's ``optimize`` (rl_zoo3).
+
+Every arm gets one search space (:func:`sample_params`: the learning rate, epochs, clip range, entropy coefficient,
+GAE lambda, minibatch size and value normalization; the entry's architecture, ``policy_kwargs`` and env settings
+kept), the same number of trials of the same budget, the same pruner and the same sampler seed, and every trial is
+scored the same way: the mean summed reward of ``eval_episodes`` deterministic episodes on the Bullet env with the
+task's evaluation settings (the launcher's evaluation envs, seeded alike in every trial). The studies live in one
+Optuna journal file (one study per arm, ``fair_<critic>``), meant to be committed as trials finish. Optuna's journal
+has no heartbeat, so a trial whose process was killed would stay RUNNING for ever and count as run:
+:func:`prepare_study` marks such trials failed and enqueues their parameters, so that a resumed study runs exactly
+the missing trials (one machine at a time on a journal).
+"""
+
+from pathlib import Path
+from typing import Any
+
+#: The study's defaults: the fair comparison's protocol (issue: every arm tuned alike, at n = 7).
+TUNING = dict(
+    env_id="quad_envs/MultiQuadNav-v0",
+    n_drones=7,
+    config="mcppo_from_scratch",
+    trials=24,
+    timesteps=2_000_000,
+    eval_episodes=20,
+    n_evaluations=4,
+    n_startup_trials=8,
+    seed=0,
+    storage="docs/results/fair/tuning/studies.log",
+)
+#: The search space: name -> the values (categorical) or the (low, high) of a log-uniform range.
+SEARCH_SPACE: dict[str, Any] = dict(
+    learning_rate=(5e-5, 1e-3),
+    n_epochs=[5, 10, 20],
+    clip_range=[0.1, 0.2, 0.3],
+    ent_coef=(1e-8, 1e-2),
+    gae_lambda=[0.9, 0.95, 0.98],
+    batch_size=[512, 1024, 2048, 4096],
+    normalize_value=[False, True],
+)
+
+
+def sample_params(trial: Any, n_actions: int = 0, n_envs: int = 0, additional_args: dict | None = None) -> dict[str, Any]:
+    """
+    The project's sampler for ``mcppo`` (rl_zoo3's signature): :data:`SEARCH_SPACE`, nothing else, so that the
+    entry's ``net_arch``, ``policy_kwargs`` (``shared_actor``), ``n_steps``, ``gamma`` and env settings stay as they
+    are (rl_zoo3's PPO sampler samples the architecture and replaces ``policy_kwargs``).
+    """
+    params: dict[str, Any] = {}
+    for name, values in SEARCH_SPACE.items():
+        if isinstance(values, tuple):
+            params[name] = trial.suggest_float(name, *values, log=True)
+        else:
+            params[name] = trial.suggest_categorical(name, values)
+    return params
+
+
+def convert_params(params: dict[str, Any]) -> dict[str, Any]:
+    """A trial's parameters as the algorithm's arguments (rl_zoo3's converter; :func:`sample_params` samples them as
+    they are)."""
+    return dict(params)
+
+
+def study_name(critic: str) -> str:
+    """The study of one arm in the shared journal."""
+    return f"fair_{critic}"
+
+
+def journal(storage: str | Path) -> Any:
+    """The Optuna journal storage of ``storage`` (a ``.log`` file)."""
+    import optuna
+
+    Path(storage).parent.mkdir(parents=True, exist_ok=True)
+    return optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(storage)))
+
+
+def prepare_study(storage: str | Path, name: str) -> dict[str, int]:
+    """
+    Before a study goes on: its RUNNING trials (left by a killed process; run one study process per machine) marked
+    failed and their parameters enqueued to be run again.
+
+    :return: the number of trials per state after the change, and ``requeued``
+    """
+    import optuna
+    from optuna.trial import TrialState
+
+    store = journal(storage)
+    try:
+        study = optuna.load_study(study_name=name, storage=store)
+    except KeyError:
+        return {"requeued": 0}
+    stale = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+    for trial in stale:
+        store.set_trial_state_values(trial._trial_id, state=TrialState.FAIL)
+        if trial.params:
+            study.enqueue_trial(trial.params, user_attrs={"requeued_from": trial.number})
+    counts: dict[str, int] = {"requeued": len(stale)}
+    for trial in study.get_trials(deepcopy=False):
+        counts[trial.state.name] = counts.get(trial.state.name, 0) + 1
+    return counts
+
+
+def optimize_arguments(
+    critic: str,
+    storage: str | Path = TUNING["storage"],
+    env_id: str = TUNING["env_id"],
+    n_drones: int | None = TUNING["n_drones"],
+    config: str | Path = TUNING["config"],
+    trials: int = TUNING["trials"],
+    timesteps: int = TUNING["timesteps"],
+    eval_episodes: int = TUNING["eval_episodes"],
+    n_evaluations: int = TUNING["n_evaluations"],
+    n_startup_trials: int = TUNING["n_startup_trials"],
+    seed: int = TUNING["seed"],
+    log_folder: str | Path = "runs/tuning",
+) -> list[str]:
+    """The zoo launcher's ``optimize`` arguments of one arm's study (see the module's docstring; ``n_drones`` None:
+    the entry's env arguments as they are, for an env without fleets)."""
+    from sb3_multicritic.zoo.entry import shipped_config
+
+    return [
+        "optimize",
+        "--algo",
+        "mcppo",
+        "--env",
+        env_id,
+        "--conf-file",
+        str(shipped_config(str(config))),
+        "-params",
+        f"critic:'{critic}'",  # rl_zoo3 evaluates the values as Python
+        *(["--env-kwargs", f"n_drones:{n_drones}"] if n_drones is not None else []),
+        "-n",
+        str(timesteps),
+        "--n-trials",
+        str(trials),
+        "--max-total-trials",
+        str(trials),
+        "--n-jobs",
+        "1",
+        "--sampler",
+        "tpe",
+        "--pruner",
+        "median",
+        "--n-startup-trials",
+        str(n_startup_trials),
+        "--n-evaluations",
+        str(n_evaluations),
+        "--eval-episodes",
+        str(eval_episodes),
+        "--seed",
+        str(seed),
+        "--storage",
+        str(storage),
+        "--study-name",
+        study_name(critic),
+        "--num-threads",
+        "1",
+        "--no-optim-plots",
+        "-f",
+        str(log_folder),
+    ]
+
+
+def tune(critic: str, **settings: Any) -> dict[str, int]:
+    """
+    Run (or continue) one arm's study to its number of trials: stale trials re-queued (:func:`prepare_study`), then
+    the zoo launcher's ``optimize`` (which needs the ``[zoo]`` extra).
+
+    :param settings: :func:`optimize_arguments`' keywords
+    :return: the number of trials per state when it ends
+    """
+    from sb3_multicritic.zoo.__main__ import main
+
+    storage = settings.get("storage", TUNING["storage"])
+    prepare_study(storage, study_name(critic))
+    main(optimize_arguments(critic, **settings))
+    return prepare_study(storage, study_name(critic))
+
+
+__all__ = ["SEARCH_SPACE", "TUNING", "convert_params", "optimize_arguments", "prepare_study", "sample_params", "tune"]
