@@ -6,7 +6,8 @@ from quad_envs.arm import ArmEnv
 from quad_envs.fleet_env import ACTION_MODELS, COLLISION_MODES, QuadFleetEnv
 from quad_envs.hover import QuadHoverEnv
 from quad_envs.model import QuadrotorModel
-from quad_envs.navigation import MultiQuadNavEnv, PotentialFieldPolicy
+from quad_envs.navigation import MultiQuadNavEnv
+from quad_envs.scripted import PotentialFieldPolicy
 from quad_envs.wind import WIND_MODES
 
 ENV_IDS = {

@@ -10,22 +10,18 @@ quaternion by the exponential map of ``w dt`` (world frame, ``q <- dq(w dt) q``,
 to pi / 4, renormalized). Contacts are not modelled: the envs end or remove a drone at the ground before it
 touches it, and sphere collisions are the task's.
 
-numba compiles the loops once per machine (``cache=True``: later processes load them from ``__pycache__``).
+numba compiles the loops once per machine (its settings: :mod:`quad_envs.jit`).
 """
 
 import math
 
-import numba as nb
 import numpy as np
 
+from quad_envs.jit import fast_inline as _inline
+from quad_envs.jit import fast_jit as _jit
 from quad_envs.model import QuadrotorModel
 
 _QUARTER_PI = 0.25 * math.pi  # Bullet's ANGULAR_MOTION_THRESHOLD
-
-
-_FAST = {"reassoc", "contract", "arcp", "nsz", "afn"}  # no nnan, ninf: non-finite states stay visible
-_jit = nb.njit(cache=True, error_model="numpy", fastmath=_FAST)
-_inline = nb.njit(cache=True, error_model="numpy", inline="always", fastmath=_FAST)
 
 
 @_inline

@@ -2,9 +2,9 @@
 
 import math
 
-import numba as nb
 import numpy as np
 
+from quad_envs.jit import exact_inline, exact_jit
 from quad_envs.model import QuadrotorModel
 
 
@@ -144,10 +144,10 @@ class VelocityController:
         return out
 
 
-_inline = nb.njit(cache=True, error_model="numpy", inline="always")
+_inline = exact_inline
 
 
-@nb.njit(cache=True, error_model="numpy")
+@exact_jit
 def plan_drones(
     command, dt, pos, vel, max_speed, kp, kv, max_reference_error, limits, mass, gravity, reference, force, attitude
 ):
@@ -210,7 +210,7 @@ def attitude_rotor_thrusts(r, wx, wy, wz, f, d, g, x, max_thrust):
     return f0, f1, f2, f3
 
 
-@nb.njit(cache=True, error_model="numpy")
+@exact_jit
 def _rotor_thrusts(rot, ang_vel, force, attitude, gains, mixer, max_thrust, out):
     for m in range(len(rot)):
         r = (rot[m, 0], rot[m, 1], rot[m, 2], rot[m, 3], rot[m, 4], rot[m, 5], rot[m, 6], rot[m, 7], rot[m, 8])

@@ -6,14 +6,13 @@ them with E = 1, the batched env with its E.
 
 import math
 
-import numba as nb
 import numpy as np
 
-_FAST = {"reassoc", "contract", "arcp", "nsz", "afn"}  # no nnan, ninf: a non-finite state stays visible
-_jit = nb.njit(cache=True, error_model="numpy", fastmath=_FAST)
+from quad_envs.jit import exact_inline, exact_jit
+from quad_envs.jit import fast_jit as _jit
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@exact_inline
 def _clip1(value):
     """``value`` clipped to [-1, 1], NaN kept (as ``np.clip``)."""
     if value > 1.0:
@@ -23,7 +22,7 @@ def _clip1(value):
     return value
 
 
-@nb.njit(cache=True, error_model="numpy")  # exact arithmetic: equal to the numpy expressions in the docstring
+@exact_jit  # exact arithmetic: equal to the numpy expressions in the docstring
 def clipped_commands(action, motor, half_max_thrust, out):
     """
     The actions clipped to [-1, 1], in float64, into ``out`` (same shape): with ``motor`` the rotor thrusts of
@@ -203,13 +202,13 @@ def step_outcome(alive, distance, collided, crashed, target_radius, had_event, i
         had_event[e], is_success[e] = event, success and flying
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")  # exact arithmetic, as numpy's
+@exact_inline  # exact arithmetic, as numpy's
 def rotor_speed(thrust, kf):
     """The rotor speed that gives ``thrust``: ``np.sqrt(np.maximum(thrust, 0.0) / kf)`` (NaN kept, -0.0 to 0.0)."""
     return math.sqrt((thrust if not thrust <= 0.0 else 0.0) / kf)
 
 
-@nb.njit(cache=True, error_model="numpy")  # exact arithmetic: copies, a comparison and the rotor speeds
+@exact_jit  # exact arithmetic: copies, a comparison and the rotor speeds
 def state_rows(rows, state, alive, distance, rotor_thrust, wind, target_radius, kf, out):
     """
     The info's state arrays at the envs ``rows``, in one pass into the rows ``rows`` of the arrays of ``out`` (the
@@ -229,7 +228,7 @@ def state_rows(rows, state, alive, distance, rotor_thrust, wind, target_radius, 
                 out_rpm[e, i, r] = rotor_speed(rotor_thrust[e, i, r], kf)
 
 
-@nb.njit(cache=True, error_model="numpy")  # exact arithmetic: the points equal numpy's rng.uniform(low, high)
+@exact_jit  # exact arithmetic: the points equal numpy's rng.uniform(low, high)
 def separated_points(uniforms, n, low, high, separation, attempts, out):
     """
     Sets of ``n`` points uniform in the box [low, high] and at least ``separation`` apart into ``out`` (sets, n, 3),

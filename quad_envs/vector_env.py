@@ -10,7 +10,7 @@ from gymnasium.vector.utils import batch_space
 from quad_envs.batched_physics import BatchedPhysics
 from quad_envs.fleet_task import FleetTask
 from quad_envs.hover import HoverTask
-from quad_envs.navigation import NavigationTask
+from quad_envs.navigation_task import NavigationTask
 
 
 class QuadFleetVectorEnv(VectorEnv):

@@ -3,8 +3,9 @@
 import math
 from collections.abc import Sequence
 
-import numba as nb
 import numpy as np
+
+from quad_envs.jit import exact_jit
 
 WIND_MODES = ("none", "constant", "gusts", "turbulence")
 _BLOCK = 240  # control steps of random draws taken from an env's generator at once
@@ -103,7 +104,7 @@ class WindModel:
         return self.velocity
 
 
-@nb.njit(cache=True)
+@exact_jit
 def _turbulence_step(velocity, draws, next_draw, decay, scale, block):
     """
     The turbulence's step in every env: ``velocity = decay velocity + scale draw``, each env's next draw of its block.

@@ -464,7 +464,7 @@ def test_make_vec_env_from_id_imports_the_id_s_package(mode):
 
 
 def test_compiled_start_sampler_draws_as_numpy_one_candidate_at_a_time():
-    from quad_envs.navigation import draw_separated
+    from quad_envs.navigation_task import draw_separated
 
     def reference(rng, n, low, high, separation):
         points = np.empty((0, 3))

@@ -61,7 +61,8 @@ def test_a_study_killed_mid_trial_resumes_from_its_storage_and_runs_only_the_mis
                 except KeyError:
                     counts = None
                 running = counts[TrialState.RUNNING] if counts else []
-                if running and running[0].params and counts[TrialState.COMPLETE]:  # in its second trial, training
+                sampled = running and len(running[0].params) == len(SEARCH_SPACE)
+                if sampled and counts[TrialState.COMPLETE]:  # in its second trial, training
                     break
             assert process.poll() is None, "the study finished before it could be killed"
             time.sleep(0.05)
@@ -82,7 +83,7 @@ def test_a_study_killed_mid_trial_resumes_from_its_storage_and_runs_only_the_mis
     assert len(finished) == 4 and counts["requeued"] == 0 and not after[TrialState.RUNNING]
     assert [t.number for t in after[TrialState.FAIL]] == [stale.number]  # the killed trial, marked failed
     rerun = [t for t in finished if t.user_attrs.get("requeued_from") == stale.number]
-    assert len(rerun) == 1 and rerun[0].params == stale.params  # and run again with its parameters
+    assert len(rerun) == 1 and stale.params.items() <= rerun[0].params.items()  # and run again with its parameters
     assert done_before <= {t.number for t in finished}  # the trials done before the kill were not run again
     assert len(after[TrialState.COMPLETE]) + len(after[TrialState.PRUNED]) + len(after[TrialState.FAIL]) == 5
 

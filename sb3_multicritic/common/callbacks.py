@@ -8,6 +8,8 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_multicritic.common.type_aliases import StepArraysSource
+
 
 class InfoRatesCallback(BaseCallback):
     """
@@ -40,14 +42,14 @@ class InfoRatesCallback(BaseCallback):
     def _on_training_start(self) -> None:
         self._seen = {name: np.zeros(self.training_env.num_envs, dtype=bool) for name in self.ever}
         venv = self.training_env.unwrapped
-        if hasattr(venv, "array_keys"):  # a GymnasiumVecEnv: it keeps these keys as arrays too, for the fast path
+        if isinstance(venv, StepArraysSource):  # it keeps these keys as arrays too, for the fast path
             venv.array_keys = tuple(dict.fromkeys((*venv.array_keys, *self._keys)))
 
     def _arrays(self) -> dict[str, np.ndarray] | None:
         """The step's info keys in one piece (GymnasiumVecEnv's ``step_arrays``), when they hold every key and no
         wrapper replaced the infos; None: read the per-env infos."""
         venv = self.training_env.unwrapped
-        if getattr(venv, "step_infos", None) is not self.locals["infos"]:
+        if not isinstance(venv, StepArraysSource) or venv.step_infos is not self.locals["infos"]:
             return None
         arrays = venv.step_arrays
         return arrays if all(key in arrays for key in self._keys) else None

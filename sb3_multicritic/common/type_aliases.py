@@ -1,7 +1,8 @@
 """The critic and ratio modes (defined once here) and the named tuples of the multi-critic rollout buffers."""
 
-from typing import Literal, NamedTuple, get_args
+from typing import Any, Literal, NamedTuple, Protocol, get_args, runtime_checkable
 
+import numpy as np
 import torch as th
 from stable_baselines3.common.type_aliases import TensorDict
 
@@ -17,6 +18,25 @@ RATIO_MODES: tuple[RatioMode, ...] = get_args(RatioMode)
 def n_value_outputs(critic: CriticMode, n_critics: int) -> int:
     """Values per state: 1 for ``"single"`` (the summed reward's), one per reward component otherwise."""
     return 1 if critic == "single" else n_critics
+
+
+@runtime_checkable
+class StepArraysSource(Protocol):
+    """
+    A VecEnv that keeps its step's info values as arrays with an env axis, beside the per-env info dicts it returns
+    (:class:`~sb3_multicritic.common.vec_env.GymnasiumVecEnv`): the trainer and the callbacks read the reward vectors
+    and alive masks from the arrays in one piece instead of from every env's dict, when ``step_infos`` is the very
+    list the step returned (no wrapper replaced the infos).
+    """
+
+    #: the per-env info dicts of the last step (None before the first step after a reset)
+    step_infos: list[dict[str, Any]] | None
+    #: the last step's per-agent info arrays, ``(n_envs, ...)`` per info key
+    step_arrays: dict[str, np.ndarray]
+    #: the same arrays of the envs' current episodes' first infos (their resets)
+    reset_arrays: dict[str, np.ndarray]
+    #: the info keys kept as arrays besides the per-agent ones (a callback adds the keys it reads)
+    array_keys: tuple[str, ...]
 
 
 class MultiCriticRolloutBufferSamples(NamedTuple):

@@ -40,7 +40,8 @@ class GymnasiumVecEnv(VecEnv):
     - ``get_attr`` and ``env_method`` reach the vector env: a value (or a method's result) with one row per env is
       taken at each env's row, anything else is the same for every env.
 
-    Besides the per-env dicts, :attr:`step_arrays` holds the last step's per-agent info arrays in one piece (the
+    It is a :class:`~sb3_multicritic.common.type_aliases.StepArraysSource`: besides the per-env dicts,
+    :attr:`step_arrays` holds the last step's per-agent info arrays in one piece (the
     ``reward_key`` vectors and ``alive``, (n_envs, n_agents), the ended envs' rows their last step's), and
     :attr:`reset_arrays` those of the envs' current episodes' first infos: a trainer reads them instead of
     parsing one dict per env (:class:`~sb3_multicritic.MultiCriticPPO` does, when the infos it got are

@@ -28,7 +28,14 @@ from sb3_multicritic.common.buffers import (
 from sb3_multicritic.common.distributions import log_prob_per_dim, n_action_dims
 from sb3_multicritic.common.metrics import similarity
 from sb3_multicritic.common.policies import MultiCriticPolicy
-from sb3_multicritic.common.type_aliases import CRITIC_MODES, RATIO_MODES, CriticMode, RatioMode, n_value_outputs
+from sb3_multicritic.common.type_aliases import (
+    CRITIC_MODES,
+    RATIO_MODES,
+    CriticMode,
+    RatioMode,
+    StepArraysSource,
+    n_value_outputs,
+)
 from sb3_multicritic.common.wrappers import (
     alive_from_info,
     alive_from_infos,
@@ -563,7 +570,7 @@ class MultiCriticPPO(PPO):
         (the per-env path explains anything else). None: read the infos.
         """
         venv = env.unwrapped
-        if getattr(venv, "step_infos", None) is not infos:
+        if not isinstance(venv, StepArraysSource) or venv.step_infos is not infos:
             return None
         arrays = {}
         vectors = venv.step_arrays.get(self.reward_key)
@@ -586,7 +593,7 @@ class MultiCriticPPO(PPO):
             return info_alive
         venv = env.unwrapped
         next_alive = info_alive.copy()
-        reset_alive = getattr(venv, "reset_arrays", {}).get("alive")
+        reset_alive = venv.reset_arrays.get("alive") if isinstance(venv, StepArraysSource) else None
         if reset_alive is not None and reset_alive.shape == info_alive.shape:
             next_alive[dones] = reset_alive[dones]
             return next_alive
