@@ -96,3 +96,37 @@ def test_every_arm_gets_the_same_study_settings():
     stripped = [[a for a in args if a not in (f"fair_{critic}", f"critic:'{critic}'")] for critic, args in arguments.items()]
     assert all(args == stripped[0] for args in stripped)
     assert "--max-total-trials" in stripped[0] and "tpe" in stripped[0] and "median" in stripped[0]
+
+
+def test_the_pick_re_runs_the_best_trials_on_fresh_seeds_and_writes_the_arm_s_entry(tmp_path):
+    import yaml
+
+    from sb3_multicritic.experiments.tuning import finished_trials, pick, tune
+
+    config, storage = tmp_path / "nav.yml", tmp_path / "studies.log"
+    config.write_text(
+        "quad_envs/MultiQuadNav-v0:\n  n_envs: 4\n  n_timesteps: 512\n  policy: MlpPolicy\n  n_steps: 64\n"
+        "  vectorization_mode: vector_entry_point\n"
+        '  policy_kwargs: "dict(shared_actor=True, net_arch=[16])"\n'
+        "  env_kwargs:\n    observe_neighbors: 1\n    episode_seconds: 1.0\n"
+    )
+    study = dict(storage=str(storage), n_drones=2, config=str(config), trials=3, timesteps=512, eval_episodes=2)
+    tune("shared", n_evaluations=1, n_startup_trials=1, log_folder=str(tmp_path / "logs"), **study)
+    with pytest.raises(ValueError, match="has 3 of its 4 trials complete: run tune first"):
+        pick("shared", tmp_path / "reruns", tmp_path / "fair_shared.yml", **{**study, "trials": 4})
+    summary = pick("shared", tmp_path / "reruns", tmp_path / "fair_shared.yml", top=2, seeds=2, first_seed=100, **study)
+    best_two = [trial.number for trial in finished_trials(storage, "fair_shared")[:2]]
+    assert [rerun["trial"] for rerun in summary["reruns"]] == best_two
+    for rerun in summary["reruns"]:
+        assert len(rerun["rerun_values"]) == 2  # seeds 100 and 101, fresh
+        (run_folder,) = (tmp_path / "reruns" / f"trial_{rerun['trial']}").glob("*/n2/shared")
+        assert sorted(folder.name for folder in run_folder.iterdir()) == ["seed100", "seed101"]
+    chosen = max(summary["reruns"], key=lambda rerun: rerun["rerun_mean"])
+    assert summary["chosen"] == chosen["trial"]
+    entry = yaml.safe_load((tmp_path / "fair_shared.yml").read_text())["quad_envs/MultiQuadNav-v0"]
+    assert entry["critic"] == "shared" and entry["env_kwargs"] == {"observe_neighbors": 1, "episode_seconds": 1.0}
+    assert {key: entry[key] for key in SEARCH_SPACE} == chosen["params"]  # the trial's parameters, the rest the base's
+    assert entry["policy_kwargs"] == "dict(shared_actor=True, net_arch=[16])"
+    from sb3_multicritic.zoo.entry import validate_config
+
+    validate_config(tmp_path / "fair_shared.yml", "mcppo")  # the launcher and the grid take it as it is

@@ -9,6 +9,7 @@ python -m sb3_multicritic.experiments run --profile paper --root results/paper -
 python -m sb3_multicritic.experiments report --root results/quick --out docs/results
 python -m sb3_multicritic.experiments thin --root results/quick
 python -m sb3_multicritic.experiments tune --critic multi   (the fair comparison's study of one arm; needs [zoo])
+python -m sb3_multicritic.experiments tune-pick --critic multi   (its best trials on fresh seeds: zoo_configs/fair_multi.yml)
 """
 
 import argparse
@@ -21,7 +22,7 @@ from rich.table import Table
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
 from sb3_multicritic.experiments.grid import PROFILES, grid, run_grid
 from sb3_multicritic.experiments.report import thin_logs, write_report
-from sb3_multicritic.experiments.tuning import TUNING, study_name
+from sb3_multicritic.experiments.tuning import PICK, TUNING, pick, study_name
 from sb3_multicritic.experiments.tuning import tune as tune_study
 from sb3_multicritic.tools.cli import add_debug_flag, parse_key_values, run_command
 
@@ -77,6 +78,16 @@ def main(argv: list[str] | None = None) -> None:
     tune.add_argument("--critic", choices=CRITIC_MODES, required=True)
     for key, value in TUNING.items():
         tune.add_argument(f"--{key.replace('_', '-')}", type=type(value), default=value, help=f"default: {value}")
+    choose = commands.add_parser(
+        "tune-pick", help="re-run an arm's best trials on fresh seeds and write its entry (after tune)"
+    )
+    choose.add_argument("--critic", choices=CRITIC_MODES, required=True)
+    choose.add_argument("--root", type=Path, default=Path("docs/results/fair/tuning/reruns"), help="grid runs of the re-runs")
+    choose.add_argument("--entry-file", type=Path, default=None, help="default: zoo_configs/fair_<critic>.yml")
+    for key, value in {**TUNING, **PICK}.items():
+        if key not in ("n_evaluations", "n_startup_trials", "seed"):
+            choose.add_argument(f"--{key.replace('_', '-')}", type=type(value), default=value, help=f"default: {value}")
+    choose.add_argument("--workers", type=int, default=None)
     thin = commands.add_parser("thin", help="lean logs of the complete runs, for committing (progress.csv -> .csv.gz)")
     thin.add_argument("--root", type=Path, required=True)
     thin.add_argument("--train-every", type=int, default=10, help="keep the train/* columns in every k-th row")
@@ -104,6 +115,13 @@ def main(argv: list[str] | None = None) -> None:
                 parser.error(f"--{key.replace('_', '-')} must be a positive integer, got {settings[key]}")
         counts = tune_study(args.critic, **settings)
         console.print(f"study {study_name(args.critic)} in {args.storage}: {counts}")
+        return
+    if args.command == "tune-pick":
+        keys = [key for key in {**TUNING, **PICK} if key not in ("n_evaluations", "n_startup_trials", "seed")]
+        settings = {key: getattr(args, key) for key in keys}
+        entry_file = args.entry_file or Path("zoo_configs") / f"fair_{args.critic}.yml"
+        summary = pick(args.critic, args.root / args.critic, entry_file, workers=args.workers, **settings)
+        console.print(f"{args.critic}: trial {summary['chosen']} chosen, written to {entry_file}")
         return
     if args.command == "thin":
         if args.train_every < 1:

@@ -76,6 +76,7 @@ def grid(
     from_scratch: bool = False,
     config: str | Path | dict[str, str | Path] | None = None,
     overrides: dict[str, Any] | None = None,
+    first_seed: int = 0,
 ) -> list[RunSpec]:
     """
     Every (n, critic, seed) run, seeds first so that an interrupted grid has comparable cells done.
@@ -91,6 +92,7 @@ def grid(
         ``env_kwargs`` is merged into the entry's, its keys winning), checked as the file's are; not the grid's own axes
     :raises ValueError: for an override of ``critic`` or ``n_timesteps`` (the grid's ``critics``, ``timesteps``), or
         a ``config`` per critic that misses a critic of the grid
+    :param first_seed: the seeds are ``first_seed, ..., first_seed + seeds - 1`` (fresh seeds for re-runs)
     """
     axes = sorted(set(overrides or {}) & {"critic", "n_timesteps", "policy"})
     if axes:
@@ -111,7 +113,7 @@ def grid(
         recipes[critic] = (recipe, kwargs)
     return [
         RunSpec(env_id, n, critic, seed, int(timesteps), recipes[critic][0], eval_episodes, recipes[critic][1])
-        for seed in range(seeds)
+        for seed in range(first_seed, first_seed + seeds)
         for n in n_drones
         for critic in critics
     ]

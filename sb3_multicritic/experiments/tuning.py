@@ -177,4 +177,115 @@ def tune(critic: str, **settings: Any) -> dict[str, int]:
     return prepare_study(storage, study_name(critic))
 
 
-__all__ = ["SEARCH_SPACE", "TUNING", "convert_params", "optimize_arguments", "prepare_study", "sample_params", "tune"]
+#: The choice after the study: each arm's best ``top`` trials re-run on ``seeds`` fresh seeds from ``first_seed``.
+PICK = dict(top=3, seeds=3, first_seed=100)
+
+
+def finished_trials(storage: str | Path, name: str) -> list[Any]:
+    """The study's complete trials, best first."""
+    import optuna
+    from optuna.trial import TrialState
+
+    study = optuna.load_study(study_name=name, storage=journal(storage))
+    return sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda trial: -trial.value)
+
+
+def pick(
+    critic: str,
+    root: str | Path,
+    entry_file: str | Path,
+    storage: str | Path = TUNING["storage"],
+    env_id: str = TUNING["env_id"],
+    n_drones: int = TUNING["n_drones"],
+    config: str | Path = TUNING["config"],
+    trials: int = TUNING["trials"],
+    timesteps: int = TUNING["timesteps"],
+    eval_episodes: int = TUNING["eval_episodes"],
+    top: int = PICK["top"],
+    seeds: int = PICK["seeds"],
+    first_seed: int = PICK["first_seed"],
+    workers: int | None = None,
+) -> dict[str, Any]:
+    """
+    Choose an arm's recipe: its study's best ``top`` trials (the study must have its ``trials`` complete) re-run on
+    ``seeds`` fresh seeds with the trial's budget (grid runs under ``root/trial_<number>``, resumable, scored as the
+    trials were: ``eval_episodes`` deterministic Bullet episodes of the evaluation settings), the one with the best
+    mean written as the arm's entry file (the base entry with the trial's parameters and ``critic``), and
+    ``root/summary.json`` (every trial's value, the re-runs, the choice).
+
+    :raises ValueError: when the study has fewer complete trials than ``trials``
+    """
+    import json
+
+    import yaml
+
+    from sb3_multicritic.common.checkpoints import write_json_atomically
+    from sb3_multicritic.experiments.grid import grid, run_grid
+    from sb3_multicritic.experiments.report import collect
+    from sb3_multicritic.zoo.entry import read_entry
+
+    name = study_name(critic)
+    done = finished_trials(storage, name)
+    if len(done) < trials:
+        raise ValueError(f"study {name} in {storage} has {len(done)} of its {trials} trials complete: run tune first")
+    root = Path(root)
+    reruns = []
+    for trial in done[:top]:
+        folder = root / f"trial_{trial.number}"
+        specs = grid(
+            env_id,
+            [n_drones],
+            [critic],
+            seeds,
+            timesteps,
+            eval_episodes=eval_episodes,
+            config=config,
+            overrides=convert_params(trial.params),
+            first_seed=first_seed,
+        )
+        run_grid(specs, folder, workers=workers)
+        values = [run["aggregated_reward"] for run in collect(folder)]
+        reruns.append(
+            dict(
+                trial=trial.number,
+                value=trial.value,
+                params=trial.params,
+                rerun_values=values,
+                rerun_mean=sum(values) / len(values),
+            )
+        )
+    best = max(reruns, key=lambda rerun: rerun["rerun_mean"])
+    path, entry = read_entry(env_id, config)
+    raw = (yaml.safe_load(Path(path).read_text()) or {})[env_id]
+    chosen = {**raw, **convert_params(best["params"]), "critic": critic}
+    header = (
+        f"# The {critic} arm's tuned entry: {name}'s trial {best['trial']} of {len(done)} (study value {best['value']:.4g}),"
+        f"\n# chosen on the mean of {seeds} fresh seeds ({best['rerun_mean']:.4g}) among the best {top} trials; base entry"
+        f" {Path(path).name}.\n# Written by python -m sb3_multicritic.experiments tune-pick --critic {critic}.\n"
+    )
+    Path(entry_file).write_text(header + yaml.safe_dump({env_id: chosen}, sort_keys=False))
+    summary = dict(
+        critic=critic,
+        study=name,
+        storage=str(storage),
+        trials=[dict(number=t.number, value=t.value, params=t.params) for t in done],
+        reruns=reruns,
+        chosen=best["trial"],
+        entry_file=str(entry_file),
+    )
+    write_json_atomically(root / "summary.json", json.loads(json.dumps(summary, default=str)))
+    return summary
+
+
+__all__ = [
+    "PICK",
+    "SEARCH_SPACE",
+    "TUNING",
+    "convert_params",
+    "finished_trials",
+    "optimize_arguments",
+    "pick",
+    "prepare_study",
+    "sample_params",
+    "tune",
+]
