@@ -73,7 +73,8 @@ class MultiQuadNavEnv(QuadFleetEnv):
 
     def scripted_action(self) -> np.ndarray:
         """
-        The action :class:`~quad_envs.scripted.PotentialFieldPolicy` (default settings) takes in the current state: the expert of
-        :class:`~sb3_multicritic.common.callbacks.BehaviorCloningCallback`, reachable through ``VecEnv.env_method``.
+        The action :class:`~quad_envs.scripted.PotentialFieldPolicy` (default settings) takes in the current state:
+        the expert of :class:`~sb3_multicritic.common.callbacks.BehaviorCloningCallback`, reachable through
+        ``VecEnv.env_method``.
         """
         return self.task.scripted_actions()[0].astype(np.float32)
