@@ -163,9 +163,10 @@ class BulletPhysics:
         self.fleet.park(i)
 
     def place_fleets(self, envs: np.ndarray, starts: np.ndarray, present: np.ndarray) -> None:
-        """At the start of an episode: the drones ``present`` (N,) at rest at their ``starts`` (1, N, 3), the others parked."""
+        """At the start of an episode: the drones ``present`` (1, N) at rest at their ``starts`` (1, N, 3), the others
+        parked."""
         for i, position in enumerate(starts[0]):
-            self.fleet.place(i, position) if present[i] else self.fleet.park(i)
+            self.fleet.place(i, position) if present[0, i] else self.fleet.park(i)
 
     def contact_pairs(self, e: int) -> set[tuple[int, int]]:
         return self.fleet.contacts()

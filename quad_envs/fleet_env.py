@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import EzPickle
 
-from quad_envs.bullet import BulletPhysics
+from quad_envs.bullet import PARKING, BulletPhysics
 from quad_envs.checks import check_choice
 from quad_envs.fleet_task import ACTION_MODELS, COLLISION_MODES, OBS_PER_DRONE, FleetTask
 from quad_envs.model import QuadrotorModel
@@ -122,7 +122,9 @@ class QuadFleetEnv(gym.Env, EzPickle):
     def _move_target_markers(self) -> None:
         import pybullet as p
 
-        for marker, target in zip(self._target_markers, self.targets):  # type: ignore[arg-type]
+        # the target of a drone that is not in the arena is not drawn
+        targets = np.where(self.alive[:, None], self.targets, PARKING + [0.0, 10.0, 0.0])
+        for marker, target in zip(self._target_markers, targets):  # type: ignore[arg-type]
             p.resetBasePositionAndOrientation(
                 marker, target.tolist(), (0, 0, 0, 1), physicsClientId=self.task.physics.fleet.client
             )
@@ -135,6 +137,8 @@ class QuadFleetEnv(gym.Env, EzPickle):
         if self._target_markers is None:
             shape = p.createVisualShape(p.GEOM_SPHERE, radius=0.04, rgbaColor=[0.9, 0.1, 0.1, 0.6], physicsClientId=cid)
             self._target_markers = [p.createMultiBody(0, -1, shape, t.tolist(), physicsClientId=cid) for t in self.targets]
+        if self._changes:
+            self._move_target_markers()
         if self.render_mode != "rgb_array":
             return None
         reach = self.arena_half_width

@@ -14,6 +14,7 @@ from gymnasium import spaces
 
 from quad_envs.checks import check_choice, check_rates
 from quad_envs.controllers import VelocityController
+from quad_envs.fleet_dynamics import FleetDynamics
 from quad_envs.model import QuadrotorModel
 from quad_envs.task_kernels import (
     clipped_commands,
@@ -67,6 +68,12 @@ class FleetTask:
         collision_model: str = "both",
         safety_radius: float = 0.1,
         join_steps: list[int] | None = None,
+        join_window: Sequence[float] | None = None,
+        fixed_drones: int = 1,
+        hold_seconds: float | None = None,
+        absence_seconds: Sequence[float] | None = None,
+        service_seconds: Sequence[float] = (8.0, 24.0),
+        absence_seed: int = 0,
         arena_half_width: float | None = None,
         arena_height: float = 3.0,
         max_speed: float = 1.0,
@@ -97,12 +104,20 @@ class FleetTask:
         self.safety_radius = float(safety_radius)
         #: m between two drones' centres at which the sphere model counts a collision (a task may add a margin)
         self.collision_distance = 2.0 * self.safety_radius
+        #: m from every drone present that a drone joining needs at its start (else it starts elsewhere)
+        self.spawn_separation = self.collision_distance
         self.arena_half_width = float(1.0 + 0.25 * np.sqrt(n) if arena_half_width is None else arena_half_width)
         self.arena_height = float(arena_height)
         self.join_steps = np.zeros(n, dtype=int) if join_steps is None else np.asarray(join_steps, dtype=int)
         if self.join_steps.shape != (n,) or np.any(self.join_steps < 0):
             raise ValueError(f"join_steps must give {n} step numbers >= 0 (0: present from the start), got {join_steps!r}")
-        self._joins = bool(self.join_steps.any())  # some drone joins during the episode
+        self.dynamics = FleetDynamics(
+            n, self.control_hz, join_window, fixed_drones, hold_seconds, absence_seconds, service_seconds, absence_seed
+        )
+        if join_steps is not None and self.dynamics.join_window is not None:
+            raise ValueError("join_steps and join_window both set the drones' join times: give one of them")
+        # the fleet can change other than by removals: drones join, leave at their targets or go out of service
+        self._changes = bool(self.join_steps.any()) or self.dynamics.active
 
         self.action_dim = 4 if action_model == "motor" else 3
         self._half_max_thrust = 0.5 * self.model.max_rotor_thrust  # as QuadrotorModel.rotor_thrust computes it
@@ -135,6 +150,14 @@ class FleetTask:
         self.starts = np.zeros((E, n, 3))
         self.rotor_thrust = np.zeros((E, n, 4))
         self.steps = np.zeros(E, dtype=int)
+        self.clock = 0  # control steps since the env was made (the service schedule's time)
+        #: (E, N) per episode: the step each drone joins at; out for the rest of the episode (removed or departed);
+        #: departed at its target (counts as at target); has been present; steps it has been at its target
+        self.join_step = np.tile(self.join_steps, (E, 1))
+        self.finished = np.zeros((E, n), dtype=bool)
+        self.departed = np.zeros((E, n), dtype=bool)
+        self.entered = np.zeros((E, n), dtype=bool)
+        self.held = np.zeros((E, n), dtype=np.int64)
         self._all_envs = np.arange(E)
         self.distance = np.zeros((E, n))
         self._terms: tuple[tuple[str, ...], np.ndarray] = ((), np.zeros((0, E, n)))  # the last step's (rewards)
@@ -281,12 +304,19 @@ class FleetTask:
                     shapes = f"({n}, 3)" + (f" or ({self.n_envs}, {n}, 3)" if self.n_envs > 1 else "")
                     raise ValueError(f"options[{key!r}] must be {n} finite positions of shape {shapes}, got {value.shape}")
                 given[key] = np.broadcast_to(value, (self.n_envs, n, 3))
-        present = self.join_steps == 0
+        dynamics = self.dynamics
         for e, rng in zip(envs, rngs):
             self.starts[e], self.targets[e] = self.draw_starts_and_targets(rng)
             for key, value in given.items():
                 getattr(self, key)[e] = value[e]
+            if dynamics.join_window is not None:
+                self.join_step[e] = dynamics.draw_join_steps(rng)
         envs = np.asarray(envs, dtype=np.int64)
+        present = self.join_step == 0
+        if dynamics.schedule is not None:
+            present &= ~dynamics.schedule.out_of_service(self.clock)
+        self.finished[envs], self.departed[envs], self.held[envs] = False, False, 0
+        self.entered[envs] = present[envs]
         self.physics.place_fleets(envs, self.starts, present)
         reset_rows(
             envs,
@@ -354,21 +384,15 @@ class FleetTask:
             )
             self.rotor_thrust = self.physics.advance_direction(self.state, self.alive, self.controller, wind, self.substeps)
         self.steps += 1
+        self.clock += 1
 
         names, terms, rewards, pair_collided, collided, crashed, had_event, success = self._outcome(previous_distance)
-        outcome = (collided, crashed, self.target_radius, had_event, success)
-        if self.collision_mode == "end":
+        if self._changes:
+            terminated = self._change_fleet(rngs, had_event, collided, success)
+        elif self.collision_mode == "end":
             terminated = had_event
         else:
-            terminated = ~self.alive.any(axis=1) & ~(self.join_steps[None, :] > self.steps[:, None]).any(axis=1)
-        joining = (self.join_steps[None, :] == self.steps[:, None]) & ~terminated[:, None] if self._joins else None
-        if joining is not None and joining.any():
-            for e, i in np.argwhere(joining):
-                self.alive[e, i] = True
-                self._place(e, i, self.starts[e, i])
-            self.distance = self.target_distance()
-            self.controller.reset(self.positions.reshape(-1, 3), joining.reshape(-1))
-            step_outcome(self.alive, self.distance, *outcome)  # success with the joined drones
+            terminated = ~self.alive.any(axis=1)
         truncated = self.steps >= self.max_episode_steps
         info = self.info(rewards, dict(zip(names, terms)), collided, crashed, pair_collided)
         info["is_success"] = success
@@ -392,10 +416,81 @@ class FleetTask:
         if self.collision_mode == "remove":
             for e, i in np.argwhere(collided | crashed):
                 self.alive[e, i] = False
+                self.finished[e, i] = True
                 self._place(e, i, None)
         had_event, success = np.empty(E, dtype=bool), np.empty(E, dtype=bool)
         step_outcome(self.alive, self.distance, collided, crashed, self.target_radius, had_event, success)
         return names, terms, rewards, pair_collided, collided, crashed, had_event, success
+
+    def _change_fleet(self, rngs: Sequence[np.random.Generator], had_event, collided, success) -> np.ndarray:
+        """
+        After a step's events, the fleet's changes (:class:`~quad_envs.fleet_dynamics.FleetDynamics`): drones that
+        have held their targets for ``hold_seconds`` leave for the episode (departed), drones out of service leave,
+        drones whose join step has come and that are in service join (a drone that was present before in the
+        episode comes back at a new start with a new target, :meth:`redraw_drone`; one whose start another drone
+        is near starts elsewhere). No change in an env whose
+        episode ended on an event. ``success`` (E,) is updated in place.
+
+        :return: (E,) terminated: an event ended the episode (``collision_mode="end"``), or no drone is present
+            and none will join before the time limit
+        """
+        E, n, dynamics = self.n_envs, self.n_drones, self.dynamics
+        ended = had_event if self.collision_mode == "end" else np.zeros(E, dtype=bool)
+        going_on = ~ended[:, None]
+        changed = False
+        if dynamics.hold_steps is not None:
+            self.held = np.where(self.alive & (self.distance < self.target_radius), self.held + 1, 0)
+            for e, i in np.argwhere((self.held >= dynamics.hold_steps) & going_on):
+                self._leave(e, i)
+                self.departed[e, i] = self.finished[e, i] = changed = True
+        out = np.zeros(n, dtype=bool) if dynamics.schedule is None else dynamics.schedule.out_of_service(self.clock)
+        if out.any():
+            for e, i in np.argwhere(self.alive & out & going_on):
+                self._leave(e, i)
+                changed = True
+        steps = self.steps[:, None]
+        joining = ~self.alive & ~self.finished & (self.join_step <= steps) & ~out & going_on
+        if joining.any():
+            for e, i in np.argwhere(joining):
+                if self.entered[e, i] or not self._start_is_clear(e, i):
+                    start, target = self.redraw_drone(rngs[e], e, i)
+                    self.starts[e, i] = start
+                    if self.entered[e, i]:
+                        self.targets[e, i] = target
+                self.entered[e, i] = self.alive[e, i] = True
+                self._place(e, i, self.starts[e, i])
+            self.distance = self.target_distance()
+            self.controller.reset(self.positions.reshape(-1, 3), joining.reshape(-1))
+            changed = True
+        if changed:  # success with the fleet as it is now; a drone that departed at its target counts as at it
+            at_target = self.alive & (self.distance < self.target_radius)
+            success[:] = (
+                ~(self.alive & ~at_target).any(axis=1) & ~collided.any(axis=1) & (self.alive | self.departed).any(axis=1)
+            )
+        waiting = self.join_step > steps
+        if out.any():  # out of service, back before the time limit
+            back = dynamics.schedule.returns(self.clock) - self.clock
+            waiting |= out & (back[None, :] <= self.max_episode_steps - steps)
+        pending = ~self.alive & ~self.finished & waiting
+        return ended | (~self.alive.any(axis=1) & ~pending.any(axis=1))
+
+    def _start_is_clear(self, e: int, i: int) -> bool:
+        """Whether drone i of env e can join at its start: at least ``spawn_separation`` from every drone present."""
+        others = self.alive[e].copy()
+        others[i] = False
+        gaps = np.sqrt(((self.positions[e, others] - self.starts[e, i]) ** 2).sum(axis=1))
+        return bool(np.all(gaps >= self.spawn_separation))
+
+    def _leave(self, e: int, i: int) -> None:
+        """Drone i of env e leaves the arena (parked, not alive)."""
+        self.alive[e, i] = False
+        self.held[e, i] = 0
+        self._place(e, i, None)
+
+    def redraw_drone(self, rng: np.random.Generator, e: int, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """The start and target of drone i of env e when it comes back after an absence: here its own again; a task
+        may draw new ones (with ``rng``, env e's generator)."""
+        return self.starts[e, i].copy(), self.targets[e, i].copy()
 
     def contacts(self) -> np.ndarray:
         """(E, P) the pairs the backend has in contact (Bullet's, ``collision_model`` "bullet" or "both"), both alive
@@ -469,6 +564,8 @@ class FleetTask:
         arrays = tuple(out[key] for key in STATE_KEYS)
         velocity, kf = self.wind.velocity, self.model.kf
         state_rows(rows, self.state, self.alive, self.distance, self.rotor_thrust, velocity, self.target_radius, kf, arrays)
+        if self.dynamics.hold_steps is not None:  # a drone that departed at its target counts as at it
+            out["at_target"][rows] |= self.departed[rows]
 
     def restarted_info(self, info: dict[str, Any], envs: np.ndarray) -> dict[str, Any]:
         """

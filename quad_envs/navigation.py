@@ -50,6 +50,26 @@ class MultiQuadNavEnv(QuadFleetEnv):
     terminates when none is left. Truncated after ``episode_seconds``. ``info["is_success"]`` at the end: every
     remaining drone at its target and no collision.
 
+    ## Fleets that change
+    Drones can join, leave and come back during an episode (all off by default). The first ``fixed_drones`` (1)
+    are present from the start and always in service; the others are dynamic:
+
+    * ``join_window=(lo, hi)`` (s): each dynamic drone joins at a time drawn per episode uniform in the window.
+      (``join_steps`` instead fixes every drone's join step.)
+    * ``hold_seconds`` (s): a drone that has been within ``target_radius`` of its target this long leaves the
+      arena for the rest of the episode; it counts as at its target (``info["at_target"]``, ``is_success``).
+    * ``absence_seconds=(lo, hi)`` (s): each dynamic drone goes out of service and comes back, in service for a
+      time uniform in ``service_seconds`` ((8, 24) s), then absent for a time uniform in ``absence_seconds``, and
+      again. The schedule runs on the env's clock (control steps since it was made, across episodes) and is drawn
+      from ``absence_seed`` (0), so every env of a vector env has the same one: with absences longer than an
+      episode, a drone's slot (and its critic) can be unused for whole rollouts. A drone that leaves mid-episode
+      and comes back gets a new start, clear of the drones present, and a new target.
+
+    A drone that is not present is parked out of the arena: zeros in its observation slot and reward, far away and
+    at rest as a neighbour, never drawn, in no collision; ``info["alive"]`` says who is present. The episode ends at
+    the time limit, on a collision with ``collision_mode="end"``, or when no drone is present and none will join
+    before the time limit.
+
     ## Arguments
     ``n_drones`` (>= 1), ``action_model`` ("direction" | "motor"), ``physics_hz`` (240) and ``control_hz`` (30,
     a divisor of ``physics_hz``), ``episode_seconds`` (8), ``wind`` ("none" | "constant" | "gusts" |
@@ -58,7 +78,8 @@ class MultiQuadNavEnv(QuadFleetEnv):
     ``swap_probability`` (0), ``collision_margin`` (m, 0), ``proximity_margin`` (m, 0.2), ``proximity_penalty``
     (1.0; 0 turns the term off) and ``proximity_horizon`` (s, 0), ``collision_penalty`` (10, per drone in a
     collision), ``observe_neighbors``
-    (0, any k >= 0), ``join_steps`` (per drone, the step it joins at; 0 = from the start),
+    (0, any k >= 0), ``join_steps`` (per drone, the step it joins at; 0 = from the start), ``join_window``,
+    ``fixed_drones``, ``hold_seconds``, ``absence_seconds``, ``service_seconds``, ``absence_seed`` (see above),
     ``arena_half_width`` (m, default 1 + 0.25 sqrt(n)), ``arena_height`` (m), ``max_speed`` (m/s),
     ``render_mode``, ``render_size``.
 

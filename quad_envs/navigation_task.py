@@ -46,6 +46,24 @@ def draw_separated(
         size = min(4 * size, most)  # the block ran out: again from the same state with a larger one
 
 
+def draw_clear_of(
+    rng: np.random.Generator, low: np.ndarray, high: np.ndarray, separation: float, others: np.ndarray
+) -> np.ndarray:
+    """
+    One point uniform in the box [low, high] at least ``separation`` from each of ``others`` (K, 3): the first of up
+    to 200 candidates ``rng.uniform(low, high)`` that is, else the candidate farthest from them.
+    """
+    best, best_gap = None, -np.inf
+    for _ in range(_ATTEMPTS):
+        point = rng.uniform(low, high)
+        gap = np.sqrt(((others - point) ** 2).sum(axis=1)).min() if len(others) else np.inf
+        if gap >= separation:
+            return point
+        if gap > best_gap:
+            best, best_gap = point, gap
+    return best
+
+
 class NavigationTask(FleetTask):
     """The navigation task over arrays with an env axis: see :class:`MultiQuadNavEnv` for its description."""
 
@@ -91,6 +109,7 @@ class NavigationTask(FleetTask):
         self.collision_penalty = float(collision_penalty)
         self.collision_margin = float(collision_margin)
         self.collision_distance += self.collision_margin
+        self.spawn_separation = self.collision_distance + self.proximity_margin + 0.1  # as the starts are drawn
         margin, reach = 0.3, self.arena_half_width
         #: The box starts and targets are drawn in: 0.3 m inside the arena's walls, 0.5 to 1.5 m high.
         self._start_box = (
@@ -100,11 +119,18 @@ class NavigationTask(FleetTask):
 
     def draw_starts_and_targets(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         low, high = self._start_box
-        separation = self.collision_distance + self.proximity_margin + 0.1
-        starts, targets = draw_separated(rng, self.n_drones, low, high, separation, sets=2)
+        starts, targets = draw_separated(rng, self.n_drones, low, high, self.spawn_separation, sets=2)
         if self.swap_probability > 0 and rng.random() < self.swap_probability:
             targets = low + high - starts  # the starts mirrored through the centre of the box
         return starts, targets
+
+    def redraw_drone(self, rng: np.random.Generator, e: int, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """A new start clear of the drones present and a new target clear of the others' (a drone back after an
+        absence takes both, one whose start is taken the start)."""
+        low, high = self._start_box
+        others = np.arange(self.n_drones) != i
+        start = draw_clear_of(rng, low, high, self.spawn_separation, self.positions[e, others & self.alive[e]])
+        return start, draw_clear_of(rng, low, high, self.spawn_separation, self.targets[e, others])
 
     def rewards(
         self, previous_distance: np.ndarray, events: dict[str, np.ndarray]

@@ -336,9 +336,9 @@ def navigation_rewards(
 @_jit
 def reset_rows(envs, starts, targets, present, parked, state, alive, steps, distance, rotor_thrust, reference):
     """
-    The episode-start state of the envs ``envs`` in place: each present drone at rest and level at its start (the
-    others parked, not alive), step 0, the distances to the targets, no rotor thrust, the controller's reference
-    (``reference``, (E N, 3)) at the start.
+    The episode-start state of the envs ``envs`` in place: each present drone (``present`` (E, N)) at rest and level
+    at its start (the others parked, not alive), step 0, the distances to the targets, no rotor thrust, the
+    controller's reference (``reference``, (E N, 3)) at the start.
     """
     n = state.shape[1]
     for e in envs:
@@ -346,8 +346,8 @@ def reset_rows(envs, starts, targets, present, parked, state, alive, steps, dist
         for i in range(n):
             for k in range(13):
                 state[e, i, k] = parked[k]
-            alive[e, i] = present[i]
-            if present[i]:
+            alive[e, i] = present[e, i]
+            if present[e, i]:
                 for k in range(3):
                     state[e, i, k] = starts[e, i, k]
             squared = 0.0

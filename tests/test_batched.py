@@ -161,8 +161,9 @@ def test_agrees_with_bullet(action_model, wind):
         dict(collision_mode="remove", n_drones=4, observe_neighbors=2, proximity_horizon=0.5, collision_margin=0.1),
         dict(join_steps=[0, 5, 12], n_drones=3, swap_probability=1.0),
         dict(n_drones=14, observe_neighbors=3, wind="turbulence"),
+        dict(n_drones=5, join_window=(0.1, 0.8), absence_seconds=(0.2, 0.5), service_seconds=(0.2, 0.5), hold_seconds=0.3),
     ],
-    ids=["remove-neighbors", "join", "fourteen"],
+    ids=["remove-neighbors", "join", "fourteen", "dynamic"],
 )
 def test_agrees_with_bullet_on_the_task_options(kwargs):
     obs_error, reward_error = _compare(60, **kwargs)

@@ -649,6 +649,21 @@ class MultiCriticPolicy(ActorCriticPolicy):
                 self.value_net.reset_parameters(hidden_gain=np.sqrt(2), output_gain=1.0)
         self.value_net.to(self.device)
 
+    def agent_value_parameters(self) -> list[tuple[nn.Parameter, int | None]]:
+        """
+        The value parameters that belong to one agent's value output: ``(parameter, i)`` for a parameter wholly
+        agent i's (a :class:`CriticList` member), ``(parameter, None)`` for one whose first axis indexes the agents
+        (an :class:`EnsembleCritic`'s stacked layers, the hybrid head's rows). Empty for ``"single"`` and
+        ``"shared"``, and the hybrid trunk is no agent's: their parameters serve every agent.
+        """
+        if self.critic == "hybrid":
+            return [(parameter, None) for parameter in self.value_net.parameters()]
+        if isinstance(self.value_net, EnsembleCritic):
+            return [(parameter, None) for parameter in self.value_net.parameters()]
+        if isinstance(self.value_net, CriticList):
+            return [(parameter, i) for i, critic in enumerate(self.value_net.critics) for parameter in critic.parameters()]
+        return []
+
     def evaluate_distribution(self, obs: PyTorchObs) -> tuple[Distribution, th.Tensor]:
         """
         One forward pass through actor and critics.

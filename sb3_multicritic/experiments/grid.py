@@ -32,7 +32,8 @@ from sb3_multicritic.zoo.entry import training_setup, zoo_env_kwargs, zoo_hyperp
 #: same hyperparameters for every critic mode. ``quick`` fits the 2-core development machine in under an hour;
 #: ``local`` is the paper's fleets at the entry's own budget, 6M steps per run (where its 4-drone curves flatten),
 #: about 22 hours of that machine with two workers, run over several sessions; ``paper`` is the paper's own budget
-#: (8 seeds of 150K episodes, at most 240 steps each: 36M steps per run), for a cluster.
+#: (8 seeds of 150K episodes, at most 240 steps each: 36M steps per run), for a cluster; ``dynamic`` trains
+#: ``zoo_configs/mcppo_dynamic.yml`` (drones join, leave and come back) with all four critics.
 #: The paper's three critics; ``--critics shared`` adds the parameter-shared one.
 PAPER_CRITICS = ["single", "hybrid", "multi"]
 _FROM_SCRATCH = dict(env_id="quad_envs/MultiQuadNav-v0", critics=PAPER_CRITICS, config="mcppo_from_scratch")
@@ -41,6 +42,16 @@ PROFILES: dict[str, dict[str, Any]] = {
     "quick": dict(_FROM_SCRATCH, n_drones=[2, 4, 6], seeds=5, timesteps=500_000, eval_episodes=20),
     "local": dict(_FROM_SCRATCH, n_drones=_PAPER_FLEETS, seeds=5, timesteps=6_000_000, eval_episodes=100),
     "paper": dict(_FROM_SCRATCH, n_drones=_PAPER_FLEETS, seeds=8, timesteps=150_000 * 240, eval_episodes=100),
+    # fleets that change during the episode (zoo_configs/mcppo_dynamic.yml), every critic on that one recipe
+    "dynamic": dict(
+        _FROM_SCRATCH,
+        critics=[*PAPER_CRITICS, "shared"],
+        config="mcppo_dynamic",
+        n_drones=[4, 7],
+        seeds=5,
+        timesteps=6_000_000,
+        eval_episodes=100,
+    ),
 }
 
 

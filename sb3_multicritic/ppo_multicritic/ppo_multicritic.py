@@ -68,6 +68,11 @@ def _normalize_columns(values: th.Tensor, mask: th.Tensor | None) -> th.Tensor:
     return (values - mean) / (var.sqrt() + 1e-8) * mask
 
 
+def _is_moment(value: Any, parameter: th.Tensor) -> bool:
+    """Whether an optimizer state entry is a per-element tensor of ``parameter`` (Adam's moments, not its step)."""
+    return isinstance(value, th.Tensor) and value.shape == parameter.shape
+
+
 def _env_attribute(env: VecEnv, name: str) -> Any:
     """An attribute of the first env (through its wrappers), None when it has none. ``has_attr`` first: a
     ``get_attr`` of a missing attribute kills a ``SubprocVecEnv`` worker."""
@@ -121,6 +126,13 @@ class MultiCriticPPO(PPO):
         buffer's values and returns and the logs stay in the reward's units. The statistics are saved with the
         model. Needs a :class:`~sb3_multicritic.common.policies.MultiCriticPolicy`; every critic mode. False
         (default): no normalization, and ``critic="single"`` is SB3's PPO bit for bit.
+    :param freeze_absent_critics: leave the value parameters of an agent that is absent from a whole minibatch
+        untouched by that minibatch's optimizer step, optimizer state included (the paper's multi-critic: an absent
+        drone's critic is not updated). Adam moves a parameter whose gradient is zero while its moments decay; this
+        restores the agent's parameters and moment slices after the step (:meth:`MultiCriticPolicy.agent_value_parameters`:
+        a multi critic's member, a hybrid head's row; the step count of a stacked ensemble's tensors is shared by its
+        members). The hybrid trunk and the shared critic serve every agent and are trained as usual. False (default):
+        the optimizer steps every parameter.
     :param kwargs: every other argument of :class:`stable_baselines3.PPO`, with the same meaning.
         ``normalize_advantage`` normalizes each component's advantage over the minibatch, and ``vf_coef``
         weighs the sum of the per-critic value losses.
@@ -168,6 +180,7 @@ class MultiCriticPPO(PPO):
         reward_key: str = "reward_vector",
         bound_coef: float = 0.0,
         normalize_value: bool = False,
+        freeze_absent_critics: bool = False,
         _init_setup_model: bool = True,
     ):
         if critic not in CRITIC_MODES:
@@ -185,6 +198,7 @@ class MultiCriticPPO(PPO):
             raise ValueError(f"bound_coef must be a finite number >= 0, got {bound_coef!r}")
         self.bound_coef = float(bound_coef)
         self.normalize_value = bool(normalize_value)
+        self.freeze_absent_critics = bool(freeze_absent_critics)
         super().__init__(
             policy,
             env,
@@ -715,6 +729,9 @@ class MultiCriticPPO(PPO):
         entropy_losses, pg_losses, value_losses, clip_fractions, critic_losses, bound_losses = [], [], [], [], [], []
         use_masks = not self.rollout_buffer.all_alive
         self._update_value_normalizer(use_masks)
+        absent_throughout = self._log_join_value_quality() if use_masks else None
+        probe = self._absent_values_probe(absent_throughout) if absent_throughout is not None else None
+        freeze = use_masks and self.freeze_absent_critics and bool(self.policy.agent_value_parameters())
 
         continue_training = True
         for epoch in range(self.n_epochs):
@@ -740,13 +757,19 @@ class MultiCriticPPO(PPO):
                 self.policy.optimizer.zero_grad()
                 loss.backward()
                 th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                absent = (rollout_data.alive.sum(dim=0) == 0) if freeze else None
+                frozen = self._hold_absent_critics(absent) if absent is not None and absent.any() else None
                 self.policy.optimizer.step()
+                if frozen is not None:
+                    self._release_absent_critics(frozen)
 
             self._n_updates += 1
             if not continue_training:
                 break
 
         buffer_values, buffer_returns = self.rollout_buffer.values, self.rollout_buffer.returns
+        if probe is not None:
+            self._log_absent_value_drift(*probe)
         explained_var = explained_variance(buffer_values.flatten(), buffer_returns.flatten())
 
         self.logger.record("train/entropy_loss", np.mean(entropy_losses))
@@ -772,6 +795,89 @@ class MultiCriticPPO(PPO):
         self.logger.record("train/clip_range", clip_range)
         if self.clip_range_vf is not None:
             self.logger.record("train/clip_range_vf", clip_range_vf)
+
+    def _hold_absent_critics(self, absent: th.Tensor) -> list[tuple]:
+        """
+        Before an optimizer step: the value parameters and optimizer moments of the agents ``absent`` (n_critics,)
+        bool, saved for :meth:`_release_absent_critics`; a parameter wholly an absent agent's loses its gradient,
+        so that the optimizer skips it altogether.
+        """
+        rows = absent.nonzero().flatten()
+        optimizer, held = self.policy.optimizer, []
+        for parameter, agent in self.policy.agent_value_parameters():
+            if agent is not None:
+                if absent[agent]:
+                    parameter.grad = None
+                continue
+            state = optimizer.state.get(parameter, {})
+            moments = {key: value[rows].clone() for key, value in state.items() if _is_moment(value, parameter)}
+            held.append((parameter, rows, parameter.detach()[rows].clone(), moments))
+        return held
+
+    def _release_absent_critics(self, held: list[tuple]) -> None:
+        """After the step: the saved rows written back (moments the step created, none before, back to zero)."""
+        with th.no_grad():
+            for parameter, rows, data, moments in held:
+                parameter[rows] = data
+                for key, value in self.policy.optimizer.state.get(parameter, {}).items():
+                    if _is_moment(value, parameter):
+                        value[rows] = moments[key] if key in moments else 0.0
+
+    def _log_join_value_quality(self) -> np.ndarray | None:
+        """
+        How well each value output predicts its agent's return where the agent appears (alive at a step, absent
+        at the step before in the same env: a join or a return after an absence): ``train/join_explained_variance_i``
+        over the rollout's such steps (two at least), their mean ``train/join_explained_variance`` and their number
+        ``train/join_steps``. Before the update: the values are those the rollout was collected with.
+
+        :return: (n_critics,) which agents were absent from the whole rollout (None for a single critic)
+        """
+        buffer = self.rollout_buffer
+        if self.n_value_outputs != self.n_critics or self.n_critics < 2:
+            return None
+        alive = buffer.alive > 0.5  # (steps, envs, agents), before get() flattens it
+        joins = alive[1:] & ~alive[:-1]
+        if joins.any():
+            values, returns, scores = buffer.values[1:], buffer.returns[1:], []
+            for i in range(self.n_critics):
+                mask = joins[..., i]
+                if mask.sum() >= 2:
+                    score = explained_variance(values[..., i][mask], returns[..., i][mask])
+                    if np.isfinite(score):
+                        self.logger.record(f"train/join_explained_variance_{i}", float(score))
+                        scores.append(score)
+            if scores:
+                self.logger.record("train/join_explained_variance", float(np.mean(scores)))
+            self.logger.record("train/join_steps", int(joins.sum()))
+        return ~alive.any(axis=(0, 1))
+
+    def _absent_values_probe(self, absent: np.ndarray, size: int = 4096) -> tuple | None:
+        """Before the update, with some agent absent from the whole rollout: up to ``size`` of the rollout's
+        observations, the absent agents' columns and their values now (for :meth:`_log_absent_value_drift`)."""
+        columns = np.flatnonzero(absent)
+        if len(columns) == 0:
+            return None
+        observations = self.rollout_buffer.observations  # (steps, envs, ...), before get() flattens it
+        if isinstance(observations, dict):
+            probe = {
+                key: obs_as_tensor(value.reshape(-1, *value.shape[2:])[:size], self.device)
+                for key, value in observations.items()
+            }
+        else:
+            probe = obs_as_tensor(observations.reshape(-1, *observations.shape[2:])[:size], self.device)
+        with th.no_grad():
+            return probe, columns, self.policy.predict_values(probe)[:, columns]
+
+    def _log_absent_value_drift(self, probe: Any, columns: np.ndarray, before: th.Tensor) -> None:
+        """
+        ``train/absent_value_drift``: how far the update moved the values of the agents absent from the whole
+        rollout (mean absolute change on the rollout's observations, in the reward's units, over those agents).
+        Zero for a multi critic with ``freeze_absent_critics``; a hybrid or shared critic moves them through the
+        parameters it shares.
+        """
+        with th.no_grad():
+            after = self.policy.predict_values(probe)[:, columns]
+        self.logger.record("train/absent_value_drift", float((after - before).abs().mean()))
 
     def _update_value_normalizer(self, use_masks: bool) -> None:
         """With ``normalize_value``: add the rollout's returns to the value statistics (each output's alive steps)."""
