@@ -621,3 +621,34 @@ def test_a_grid_takes_one_hyperparameter_file_per_critic(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["run", "--root", str(tmp_path / "r"), "--conf-file", f"solo={files['single']}", "--seeds", "1"])
     assert "--conf-file takes one file or CRITIC=FILE pairs" in capsys.readouterr().err
+
+
+def test_the_value_quality_table_of_fleets_that_change_equals_a_hand_computation(tmp_path):
+    from sb3_multicritic.experiments.report import join_quality_lines
+
+    steps = np.arange(1, 21) * 1000.0
+    rng = np.random.default_rng(0)
+    runs, by_hand = [], {}
+    for seed in (0, 1):
+        run = dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=2, critic="hybrid", seed=seed, timesteps=20_000)
+        folder = tmp_path / RunSpec(**run).name / "logs" / "attempt_0"
+        folder.mkdir(parents=True)
+        heads, drift = rng.uniform(-1, 1, (20, 2)), rng.uniform(0, 1, 20)
+        header = "time/total_timesteps,train/join_explained_variance_0,train/join_explained_variance_1,"
+        header += "train/join_explained_variance,train/absent_value_drift"
+        rows = [f"{t},{h0},{h1},{(h0 + h1) / 2},{d}" for t, (h0, h1), d in zip(steps, heads, drift)]
+        (folder / "progress.csv").write_text("\n".join([header, *rows]) + "\n")
+        runs.append(run)
+        tail = steps > 0.9 * steps[-1]  # the last tenth: the last 2 rows
+        by_hand[seed] = (heads[tail].mean(), heads[tail].mean(axis=0), drift[tail].mean())
+    runs.append(dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=2, critic="single", seed=0, timesteps=20_000))
+    table = "\n".join(join_quality_lines(tmp_path, runs))
+    quality = np.array([by_hand[s][0] for s in (0, 1)])
+    heads = np.mean([by_hand[s][1] for s in (0, 1)], axis=0)
+    drift = np.array([by_hand[s][2] for s in (0, 1)])
+    row = (
+        f"| quad_envs/MultiQuadNav-v0 | 2 | hybrid | 2 | {quality.mean():.3f} ± {quality.std(ddof=1):.3f} | "
+        f"{heads.min():.3f} | {heads.max():.3f} | {drift.mean():.3f} ± {drift.std(ddof=1):.3f} |"
+    )
+    assert row in table and "| single |" not in table  # the single run has no such log (nor folder): no row
+    assert join_quality_lines(tmp_path, runs[2:]) == []

@@ -367,6 +367,55 @@ def plateau_lines(
     return [*lines, ""]
 
 
+JOIN_KEY, DRIFT_KEY = "train/join_explained_variance", "train/absent_value_drift"
+
+
+def join_quality_lines(root: str | Path, runs: list[dict[str, Any]]) -> list[str]:
+    """
+    For runs of fleets that change (logs with ``train/join_explained_variance``): per cell, over the last tenth of
+    training (:func:`last_tenth_mean`), how well the value heads predict the return where their drone appears (the
+    mean over heads, and its range over the heads), and how far an update moved the values of drones absent from
+    the whole rollout, each as mean ± sample SD over seeds. Empty for other runs.
+    """
+    cells: dict[tuple[str, int, str], list[list[dict[str, float]]]] = defaultdict(list)
+    for run in runs:
+        rows = progress_rows(Path(root) / _run_name(run))
+        if any(JOIN_KEY in row for row in rows):
+            cells[(run["env_id"], run["n_drones"], run["critic"])].append(rows)
+    if not cells:
+        return []
+    lines = [
+        "## Value quality where drones appear",
+        "",
+        "Per run over the last tenth of training: `train/join_explained_variance` (how well each value head predicts its",
+        "drone's return at the steps where the drone joins or comes back, over a rollout; the mean over heads, and the",
+        "lowest and highest head, each the mean over seeds) and `train/absent_value_drift` (how far an update moved the",
+        "values of the drones absent from the whole rollout, in the reward's units). Mean ± sample SD over seeds.",
+        "",
+        "| env | n | critic | seeds | join explained variance | lowest head | highest head | absent value drift |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for key in sorted(cells, key=_sort_key):
+        logs, n = cells[key], key[1]
+        quality, drift = _spread([last_tenth_mean(rows, JOIN_KEY) for rows in logs]), _spread(
+            [last_tenth_mean(rows, DRIFT_KEY) for rows in logs]
+        )
+        heads = np.array([[last_tenth_mean(rows, f"{JOIN_KEY}_{i}") for i in range(n)] for rows in logs])
+        per_head = np.nanmean(heads, axis=0) if np.isfinite(heads).any() else np.full(n, np.nan)
+        finite = per_head[np.isfinite(per_head)]
+        low, high = (f"{finite.min():.3f}", f"{finite.max():.3f}") if len(finite) else ("n/a", "n/a")
+        lines.append(
+            f"| {key[0]} | {n} | {key[2]} | {len(logs)} | {_mean_sd(quality)} | {low} | {high} | {_mean_sd(drift)} |"
+        )
+    return [*lines, ""]
+
+
+def _mean_sd(spread: dict[str, Any]) -> str:
+    if not np.isfinite(spread["mean"]):
+        return "n/a"
+    return f"{spread['mean']:.3f} ± {spread['sd']:.3f}" if np.isfinite(spread["sd"]) else f"{spread['mean']:.3f}"
+
+
 def write_report(root: str | Path, out: str | Path, title: str | None = None, pool_precisions: bool = False) -> Path:
     """
     ``report.md`` (the tables) and, per env and n, learning curves of the aggregated reward, the similarity and the
@@ -420,7 +469,8 @@ def write_report(root: str | Path, out: str | Path, title: str | None = None, po
     missing = incomplete(root)
     if missing:  # the tables cover complete runs only: say which are not
         lines += ["## Runs not in the tables", "", *(f"- `{name}`: {why}" for name, why in missing), ""]
-    lines += ["## Tables", "", markdown_tables(summary), *plateau_lines(root, runs), "## Figures", ""]
+    lines += ["## Tables", "", markdown_tables(summary), *plateau_lines(root, runs), *join_quality_lines(root, runs)]
+    lines += ["## Figures", ""]
     lines += [f"![{path.stem}](figures/{path.name})" for path in figures]
     out.mkdir(parents=True, exist_ok=True)
     report = out / "report.md"

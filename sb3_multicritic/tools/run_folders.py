@@ -22,8 +22,9 @@ from sb3_multicritic.common.evaluation import evaluation_env_kwargs
 
 #: The columns of a log that thinning keeps in every row: the step counts and every ``rollout/*`` column (the
 #: aggregated reward, similarity, episode length and per-agent returns that the report, its plateau table and its
-#: figures read); the ``train/*`` diagnostics are kept every ``train_every``-th row.
-EVERY_ROW_PREFIXES = ("time/", "rollout/")
+#: figures read, and the value quality of fleets that change); the other ``train/*`` diagnostics are kept every
+#: ``train_every``-th row.
+EVERY_ROW_PREFIXES = ("time/", "rollout/", "train/join_", "train/absent_value_drift")
 
 
 def _log_text(path: Path) -> str:
