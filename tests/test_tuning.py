@@ -130,3 +130,14 @@ def test_the_pick_re_runs_the_best_trials_on_fresh_seeds_and_writes_the_arm_s_en
     from sb3_multicritic.zoo.entry import validate_config
 
     validate_config(tmp_path / "fair_shared.yml", "mcppo")  # the launcher and the grid take it as it is
+    # the studies' summary page: the counts, the best trials, the re-runs and the choice
+    from sb3_multicritic.experiments.tuning import study_report
+
+    (tmp_path / "by_arm" / "shared").mkdir(parents=True)  # the command's layout: <reruns>/<critic>/summary.json
+    (tmp_path / "reruns" / "summary.json").rename(tmp_path / "by_arm" / "shared" / "summary.json")
+    page = study_report(storage, tmp_path / "by_arm", trials=3)
+    values = sorted((trial.value for trial in finished_trials(storage, "fair_shared")), reverse=True)
+    within = sum(value >= values[0] - 0.1 * (values[0] - values[-1]) for value in values)
+    assert f"| shared | 3 of 3 | 0 | 0 | 0 | {values[0]:.4g} | {sorted(values)[1]:.4g} | {within} of 3 |" in page
+    assert "| single | 0 of 3 | 0 | 0 | 0 | n/a | n/a | n/a |" in page
+    assert f"mean {chosen['rerun_mean']:.4g} **chosen**" in page and "fair_shared.yml" in page

@@ -10,6 +10,7 @@ python -m sb3_multicritic.experiments report --root results/quick --out docs/res
 python -m sb3_multicritic.experiments thin --root results/quick
 python -m sb3_multicritic.experiments tune --critic multi   (the fair comparison's study of one arm; needs [zoo])
 python -m sb3_multicritic.experiments tune-pick --critic multi   (its best trials on fresh seeds: zoo_configs/fair_multi.yml)
+python -m sb3_multicritic.experiments tune-report   (the studies' summary: docs/results/fair/tuning/README.md)
 """
 
 import argparse
@@ -22,7 +23,7 @@ from rich.table import Table
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
 from sb3_multicritic.experiments.grid import PROFILES, grid, run_grid
 from sb3_multicritic.experiments.report import thin_logs, write_report
-from sb3_multicritic.experiments.tuning import PICK, TUNING, pick, study_name
+from sb3_multicritic.experiments.tuning import PICK, TUNING, pick, study_name, study_report
 from sb3_multicritic.experiments.tuning import tune as tune_study
 from sb3_multicritic.tools.cli import add_debug_flag, parse_key_values, run_command
 
@@ -88,6 +89,10 @@ def main(argv: list[str] | None = None) -> None:
         if key not in ("n_evaluations", "n_startup_trials", "seed"):
             choose.add_argument(f"--{key.replace('_', '-')}", type=type(value), default=value, help=f"default: {value}")
     choose.add_argument("--workers", type=int, default=None)
+    summary = commands.add_parser("tune-report", help="the studies' summary as markdown (trials, best, flatness, re-runs)")
+    summary.add_argument("--storage", type=Path, default=Path(TUNING["storage"]))
+    summary.add_argument("--reruns", type=Path, default=Path("docs/results/fair/tuning/reruns"))
+    summary.add_argument("--out", type=Path, default=Path("docs/results/fair/tuning/README.md"))
     thin = commands.add_parser("thin", help="lean logs of the complete runs, for committing (progress.csv -> .csv.gz)")
     thin.add_argument("--root", type=Path, required=True)
     thin.add_argument("--train-every", type=int, default=10, help="keep the train/* columns in every k-th row")
@@ -122,6 +127,13 @@ def main(argv: list[str] | None = None) -> None:
         entry_file = args.entry_file or Path("zoo_configs") / f"fair_{args.critic}.yml"
         summary = pick(args.critic, args.root / args.critic, entry_file, workers=args.workers, **settings)
         console.print(f"{args.critic}: trial {summary['chosen']} chosen, written to {entry_file}")
+        return
+    if args.command == "tune-report":
+        if not args.storage.is_file():
+            raise FileNotFoundError(f"No study journal at {args.storage}: run tune first")
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(study_report(args.storage, args.reruns, trials=TUNING["trials"]))
+        console.print(f"wrote {args.out}")
         return
     if args.command == "thin":
         if args.train_every < 1:

@@ -397,16 +397,15 @@ def join_quality_lines(root: str | Path, runs: list[dict[str, Any]]) -> list[str
     ]
     for key in sorted(cells, key=_sort_key):
         logs, n = cells[key], key[1]
-        quality, drift = _spread([last_tenth_mean(rows, JOIN_KEY) for rows in logs]), _spread(
-            [last_tenth_mean(rows, DRIFT_KEY) for rows in logs]
+        quality, drift = (
+            _spread([last_tenth_mean(rows, JOIN_KEY) for rows in logs]),
+            _spread([last_tenth_mean(rows, DRIFT_KEY) for rows in logs]),
         )
         heads = np.array([[last_tenth_mean(rows, f"{JOIN_KEY}_{i}") for i in range(n)] for rows in logs])
         per_head = np.nanmean(heads, axis=0) if np.isfinite(heads).any() else np.full(n, np.nan)
         finite = per_head[np.isfinite(per_head)]
         low, high = (f"{finite.min():.3f}", f"{finite.max():.3f}") if len(finite) else ("n/a", "n/a")
-        lines.append(
-            f"| {key[0]} | {n} | {key[2]} | {len(logs)} | {_mean_sd(quality)} | {low} | {high} | {_mean_sd(drift)} |"
-        )
+        lines.append(f"| {key[0]} | {n} | {key[2]} | {len(logs)} | {_mean_sd(quality)} | {low} | {high} | {_mean_sd(drift)} |")
     return [*lines, ""]
 
 

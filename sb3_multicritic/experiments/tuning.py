@@ -277,6 +277,79 @@ def pick(
     return summary
 
 
+def _format_params(params: dict[str, Any]) -> str:
+    return ", ".join(f"{key} {value:.3g}" if isinstance(value, float) else f"{key} {value}" for key, value in params.items())
+
+
+def study_report(
+    storage: str | Path = TUNING["storage"],
+    reruns: str | Path = "docs/results/fair/tuning/reruns",
+    critics: tuple[str, ...] = ("single", "hybrid", "multi", "shared"),
+    trials: int = TUNING["trials"],
+    best: int = 5,
+) -> str:
+    """
+    The studies' summary as markdown: per arm its trials (complete, pruned, failed, running, of ``trials``), the
+    ``best`` best complete trials with their parameters, how flat the optimum is (the complete trials' values: best,
+    median, how many within a tenth of their range of the best), and, once ``tune-pick`` ran, the re-runs
+    of the best trials on fresh seeds and the chosen one (``reruns/<critic>/summary.json``).
+    """
+    import json
+
+    import numpy as np
+    import optuna
+    from optuna.trial import TrialState
+
+    storage_object = journal(storage)
+    names = {summary.study_name for summary in optuna.get_all_study_summaries(storage_object)}
+    lines = [
+        "# The fair comparison's tuning: one study per arm",
+        "",
+        f"Each arm's Optuna study (`{storage}`; the protocol in `sb3_multicritic/experiments/tuning.py`: n = "
+        f"{TUNING['n_drones']}, {trials} trials of {TUNING['timesteps']:,} steps, the same search space, sampler seed "
+        f"and pruner; every trial scored by {TUNING['eval_episodes']} deterministic Bullet episodes of the task's "
+        "evaluation settings). Written by `python -m sb3_multicritic.experiments tune-report`.",
+        "",
+        "How flat the optimum is: the complete trials within a tenth of their range (best - worst) of the best.",
+        "",
+        "| arm | complete | pruned | failed | running | best | median | within a tenth of the range of the best |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    details = []
+    for critic in critics:
+        name = study_name(critic)
+        if name not in names:
+            lines.append(f"| {critic} | 0 of {trials} | 0 | 0 | 0 | n/a | n/a | n/a |")
+            continue
+        study = optuna.load_study(study_name=name, storage=storage_object)
+        states = [trial.state for trial in study.trials]
+        done = sorted((t for t in study.trials if t.state == TrialState.COMPLETE), key=lambda t: -t.value)
+        values = np.array([trial.value for trial in done])
+        if len(values):
+            top, median = values[0], float(np.median(values))
+            near = int(np.sum(values >= top - 0.1 * (top - values[-1])))
+            numbers = f"{top:.4g} | {median:.4g} | {near} of {len(values)}"
+        else:
+            numbers = "n/a | n/a | n/a"
+        counts = [states.count(state) for state in (TrialState.PRUNED, TrialState.FAIL, TrialState.RUNNING)]
+        lines.append(f"| {critic} | {len(done)} of {trials} | {counts[0]} | {counts[1]} | {counts[2]} | {numbers} |")
+        details += [f"## {critic}: the best {min(best, len(done))} trials", ""]
+        details += [f"- trial {t.number}: {t.value:.4g} ({_format_params(t.params)})" for t in done[:best]] or ["- none yet"]
+        summary_path = Path(reruns) / critic / "summary.json"
+        if summary_path.exists():
+            summary = json.loads(summary_path.read_text())
+            details += ["", f"Re-runs on fresh seeds (`{summary_path}`):", ""]
+            for rerun in summary["reruns"]:
+                seeds = ", ".join(f"{value:.4g}" for value in rerun["rerun_values"])
+                chosen = " **chosen**" if rerun["trial"] == summary["chosen"] else ""
+                details.append(
+                    f"- trial {rerun['trial']} (study {rerun['value']:.4g}): {seeds}; mean {rerun['rerun_mean']:.4g}{chosen}"
+                )
+            details.append(f"\nEntry file: `{summary['entry_file']}`.")
+        details.append("")
+    return "\n".join([*lines, "", *details]).rstrip() + "\n"
+
+
 __all__ = [
     "PICK",
     "SEARCH_SPACE",
@@ -287,5 +360,6 @@ __all__ = [
     "pick",
     "prepare_study",
     "sample_params",
+    "study_report",
     "tune",
 ]
