@@ -118,3 +118,35 @@ def test_it_needs_an_observation_of_equal_agent_slots():
     env = make_vec_env(MultiAgentGoalEnv, n_envs=1, seed=0, env_kwargs=dict(n_agents=2))
     with pytest.raises(ValueError, match="critic='shared': the observation has 8 values, which do not split into 3"):
         MultiCriticPPO("MlpPolicy", env, critic="shared", n_critics=3, action_groups=[2, 1, 1])
+
+
+@pytest.mark.parametrize("pooling", ["mean", "max"])
+def test_the_fleet_summary_is_the_pooled_latents_of_the_present_agents(pooling):
+    model = _model("shared", 4, policy_kwargs=dict(critic_pooling=pooling))
+    critic: SharedCritic = model.policy.value_net
+    obs = th.randn(8, 4, 4)
+    obs[:3, 3] = 0.0  # agent 3 absent in the first three samples
+    with th.no_grad():
+        values = model.policy.predict_values(obs.reshape(8, 16))
+        latent = critic.body(obs.reshape(8, 16)).reshape(8, 4, -1)
+        for sample in range(8):
+            present = latent[sample, (obs[sample] != 0).any(dim=-1)]
+            summary = present.mean(dim=0) if pooling == "mean" else present.max(dim=0).values
+            expected = critic.head(th.cat([latent[sample], summary.expand(4, -1)], dim=-1)).squeeze(-1)
+            assert th.allclose(values[sample], expected, atol=1e-6)
+        permutation = th.tensor([2, 0, 3, 1])
+        permuted = model.policy.predict_values(obs[:, permutation].reshape(8, 16))
+    assert th.allclose(permuted, values[:, permutation], atol=1e-6)
+    # the parameters do not depend on n: the same weights on a fleet of three give the present agents' values
+    three = _model("shared", 3, policy_kwargs=dict(critic_pooling=pooling))
+    three.policy.value_net.load_state_dict(critic.state_dict())
+    with th.no_grad():
+        alone = three.policy.predict_values(obs[:3, :3].reshape(3, 12))
+    assert th.allclose(alone, values[:3, :3], atol=1e-6)
+
+
+def test_the_fleet_summary_needs_the_shared_critic():
+    with pytest.raises(ValueError, match="critic_pooling='mean' is the shared critic's: it needs critic='shared'"):
+        _model("multi", 2, policy_kwargs=dict(critic_pooling="mean"))
+    with pytest.raises(ValueError, match=r"Unknown critic_pooling 'sum': expected None or one of \('mean', 'max'\)"):
+        _model("shared", 2, policy_kwargs=dict(critic_pooling="sum"))

@@ -299,6 +299,10 @@ class AgentwiseMLP(nn.Module):
         return self.net(slots).flatten(start_dim=-2)
 
 
+#: The shared critic's fleet summaries (``critic_pooling``).
+CRITIC_POOLINGS = ("mean", "max")
+
+
 class SharedCritic(nn.Module):
     """
     One value network shared by the agents (IPPO's shared value, MAPPO with agent-specific inputs): ``body`` maps
@@ -306,15 +310,23 @@ class SharedCritic(nn.Module):
     and one linear head gives that agent's value. ``(batch, n_agents * slot_dim)`` to ``(batch, n_agents)``; its
     parameters do not depend on the number of agents.
 
+    With ``pooling`` the head also reads a summary of the whole fleet: the ``"mean"`` or ``"max"`` over the present
+    agents of their latent codes (an agent whose slot is all zeros, the fleets' absent drone, is left out; none
+    present: zeros), so agent i's value is ``head([h_i, pool_j h_j])``, still equivariant to a permutation of the
+    agents.
+
     :param body: the per-slot network, with ``n_agents`` and ``out_dim`` attributes
     :param mixed_precision: the body under :func:`hidden_autocast` (the head in float32)
+    :param pooling: None (default: each value from its own slot only), ``"mean"`` or ``"max"``
     """
 
-    def __init__(self, body: nn.Module, mixed_precision: bool = False):
+    def __init__(self, body: nn.Module, mixed_precision: bool = False, pooling: str | None = None):
         super().__init__()
-        self.body, self.mixed_precision = body, mixed_precision
+        if pooling not in (None, *CRITIC_POOLINGS):
+            raise ValueError(f"Unknown critic_pooling {pooling!r}: expected None or one of {CRITIC_POOLINGS}")
+        self.body, self.mixed_precision, self.pooling = body, mixed_precision, pooling
         self.n_agents, self.latent_dim = int(body.n_agents), int(body.out_dim)  # type: ignore[arg-type]
-        self.head = nn.Linear(self.latent_dim, 1)
+        self.head = nn.Linear(self.latent_dim * (1 if pooling is None else 2), 1)
 
     def forward(self, features: th.Tensor) -> th.Tensor:
         """
@@ -324,6 +336,15 @@ class SharedCritic(nn.Module):
         with hidden_autocast(features.device, self.mixed_precision):
             latent = self.body(features)
         latent = latent.float().reshape(*features.shape[:-1], self.n_agents, self.latent_dim)
+        if self.pooling is not None:
+            slots = features.reshape(*features.shape[:-1], self.n_agents, -1)
+            present = (slots != 0).any(dim=-1, keepdim=True)  # (batch, n_agents, 1)
+            if self.pooling == "mean":
+                summary = (latent * present).sum(dim=-2) / present.sum(dim=-2).clamp(min=1)
+            else:
+                summary = latent.masked_fill(~present, -th.inf).amax(dim=-2)
+                summary = th.where(present.any(dim=-2), summary, th.zeros_like(summary))
+            latent = th.cat([latent, summary.unsqueeze(-2).expand_as(latent)], dim=-1)
         return self.head(latent).squeeze(-1)
 
 
@@ -481,6 +502,9 @@ class MultiCriticPolicy(ActorCriticPolicy):
         (for the quadcopter fleets with ``observe_neighbors``: 15 and 6), ``net_arch`` (the item encoder's
         hidden sizes, default ``[64]``) and ``pooling`` (``"max"``, the default, ``"mean"`` or ``"sum"``).
         ``net_arch["pi"]`` then runs on the own features with the pooled encoding. None: the plain shared MLP.
+    :param critic_pooling: with ``critic="shared"``, a summary of the fleet beside each agent's latent code: the
+        ``"mean"`` or ``"max"`` over the present agents (:class:`SharedCritic`). None (default): each value from its
+        own slot only.
     :param mixed_precision: the hidden layers of actor and critics under ``torch.autocast`` to bfloat16 (see
         :func:`hidden_autocast`); the heads (action mean, values), the distribution and the losses stay float32.
         On a CPU with AMX or AVX512-BF16 the update runs up to 1.6x faster (the most for many critics on a wide
@@ -507,6 +531,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         critic_net_arch: list[int] | list[list[int]] | None = None,
         shared_actor: bool = False,
         neighbor_encoder: dict[str, Any] | None = None,
+        critic_pooling: str | None = None,
         mixed_precision: bool = False,
         normalize_value: bool = False,
         **kwargs: Any,
@@ -530,6 +555,13 @@ class MultiCriticPolicy(ActorCriticPolicy):
         if critic == "shared":
             _check_agent_slots(observation_space, None, self.n_critics, what="critic='shared'")
         self.neighbor_encoder = _normalize_neighbor_encoder(neighbor_encoder, self.shared_actor or critic == "shared")
+        if critic_pooling is not None and critic != "shared":
+            raise ValueError(
+                f"critic_pooling={critic_pooling!r} is the shared critic's: it needs critic='shared', got {critic!r}"
+            )
+        if critic_pooling not in (None, *CRITIC_POOLINGS):
+            raise ValueError(f"Unknown critic_pooling {critic_pooling!r}: expected None or one of {CRITIC_POOLINGS}")
+        self.critic_pooling = critic_pooling
         self.mixed_precision = bool(mixed_precision)
         self.normalize_value = bool(normalize_value)
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, *args, **kwargs)
@@ -547,6 +579,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
             critic_net_arch=self.critic_net_arch,
             shared_actor=self.shared_actor,
             neighbor_encoder=self.neighbor_encoder,
+            critic_pooling=self.critic_pooling,
             mixed_precision=self.mixed_precision,
             normalize_value=self.normalize_value,
         )
@@ -627,7 +660,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         latent_dim_vf = self.mlp_extractor.latent_dim_vf
         if self.critic == "shared":
             body = self._slot_network(list(self.critic_net_arch), hidden_activation(self.activation_fn, self.mixed_precision))
-            self.value_net = SharedCritic(body, self.mixed_precision)
+            self.value_net = SharedCritic(body, self.mixed_precision, self.critic_pooling)
             if self.ortho_init:
                 body.apply(partial(self.init_weights, gain=np.sqrt(2)))
                 self.value_net.head.apply(partial(self.init_weights, gain=1))
