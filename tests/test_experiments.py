@@ -2,6 +2,7 @@
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -652,3 +653,26 @@ def test_the_value_quality_table_of_fleets_that_change_equals_a_hand_computation
     )
     assert row in table and "| single |" not in table  # the single run has no such log (nor folder): no row
     assert join_quality_lines(tmp_path, runs[2:]) == []
+
+
+def test_the_fair_profiles_take_each_critic_s_tuned_entry_and_the_joint_actor_overrides_it(tmp_path, monkeypatch):
+    from sb3_multicritic.experiments.grid import PROFILES
+    from sb3_multicritic.zoo import entry
+
+    base = Path(entry.default_config("mcppo_from_scratch")).read_text()
+    for critic, lr in (("single", "1e-4"), ("hybrid", "2e-4"), ("multi", "3e-4"), ("shared", "4e-4")):
+        (tmp_path / f"fair_{critic}.yml").write_text(
+            base.replace("learning_rate: !!float 3e-4", f"learning_rate: !!float {lr}")
+        )
+    monkeypatch.setattr(entry, "CONFIG_DIRS", [tmp_path, *entry.CONFIG_DIRS])
+    fair = grid(**PROFILES["fair"])
+    assert len(fair) == 3 * 4 * 8 and {spec.timesteps for spec in fair} == {6_000_000}
+    rates = {spec.critic: spec.hyperparams["learning_rate"] for spec in fair}
+    assert rates == dict(single=1e-4, hybrid=2e-4, multi=3e-4, shared=4e-4)  # each arm its own file
+    settings = dict(PROFILES["fair-joint-actor"])
+    overrides = settings.pop("overrides")
+    joint = grid(**settings, overrides=overrides)
+    assert len(joint) == 2 * 3 * 5 and {spec.critic for spec in joint} == {"single", "hybrid", "multi"}
+    assert all(spec.hyperparams["policy_kwargs"]["shared_actor"] is False for spec in joint), joint[0].hyperparams
+    assert all(spec.hyperparams["policy_kwargs"]["shared_actor"] is True for spec in fair)
+    assert {spec.critic: spec.hyperparams["learning_rate"] for spec in joint} == dict(single=1e-4, hybrid=2e-4, multi=3e-4)

@@ -142,12 +142,13 @@ def main(argv: list[str] | None = None) -> None:
         console.print(f"thinned {len(thinned)} logs of complete runs below {args.root}")
         return
     settings = dict(PROFILES[args.profile])
+    profile_overrides = settings.pop("overrides", {})
     overrides = [key for key in ("env_id", "n_drones", "critics", "seeds", "timesteps") if getattr(args, key) is not None]
     for key in overrides:
         settings[key] = getattr(args, key)
     if args.conf_file is not None:
         settings["config"] = conf_files(args.conf_file, parser.error)
-    hyperparams = parse_key_values(args.hyperparams, "--hyperparams")
+    hyperparams = {**profile_overrides, **parse_key_values(args.hyperparams, "--hyperparams")}
     env_kwargs = parse_key_values(args.env_kwargs, "--env-kwargs")
     if env_kwargs:
         hyperparams["env_kwargs"] = {**(hyperparams.get("env_kwargs") or {}), **env_kwargs}

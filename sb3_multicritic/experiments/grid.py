@@ -33,15 +33,34 @@ from sb3_multicritic.zoo.entry import training_setup, zoo_env_kwargs, zoo_hyperp
 #: ``local`` is the paper's fleets at the entry's own budget, 6M steps per run (where its 4-drone curves flatten),
 #: about 22 hours of that machine with two workers, run over several sessions; ``paper`` is the paper's own budget
 #: (8 seeds of 150K episodes, at most 240 steps each: 36M steps per run), for a cluster; ``dynamic`` trains
-#: ``zoo_configs/mcppo_dynamic.yml`` (drones join, leave and come back) with all four critics.
+#: ``zoo_configs/mcppo_dynamic.yml`` (drones join, leave and come back) with all four critics. ``fair`` and
+#: ``fair-joint-actor`` train each critic on its own tuned entry (``zoo_configs/fair_<critic>.yml``, from
+#: ``tune-pick``); a profile's ``overrides`` replace keys of the entries, as ``--hyperparams`` does.
 #: The paper's three critics; ``--critics shared`` adds the parameter-shared one.
 PAPER_CRITICS = ["single", "hybrid", "multi"]
 _FROM_SCRATCH = dict(env_id="quad_envs/MultiQuadNav-v0", critics=PAPER_CRITICS, config="mcppo_from_scratch")
 _PAPER_FLEETS = [2, 3, 4, 5, 6, 7, 10, 14]
+_FAIR = dict(
+    env_id="quad_envs/MultiQuadNav-v0",
+    critics=[*PAPER_CRITICS, "shared"],
+    config={critic: f"fair_{critic}" for critic in (*PAPER_CRITICS, "shared")},
+)
 PROFILES: dict[str, dict[str, Any]] = {
     "quick": dict(_FROM_SCRATCH, n_drones=[2, 4, 6], seeds=5, timesteps=500_000, eval_episodes=20),
     "local": dict(_FROM_SCRATCH, n_drones=_PAPER_FLEETS, seeds=5, timesteps=6_000_000, eval_episodes=100),
     "paper": dict(_FROM_SCRATCH, n_drones=_PAPER_FLEETS, seeds=8, timesteps=150_000 * 240, eval_episodes=100),
+    # the fair comparison: every arm on its own tuned entry (zoo_configs/fair_<critic>.yml, written by tune-pick)
+    "fair": dict(_FAIR, n_drones=[4, 7, 14], seeds=8, timesteps=6_000_000, eval_episodes=100),
+    # the paper's own actor, one MLP from the joint state to the joint action, on the tuned entries
+    "fair-joint-actor": dict(
+        _FAIR,
+        critics=PAPER_CRITICS,
+        n_drones=[4, 7],
+        seeds=5,
+        timesteps=12_000_000,
+        eval_episodes=100,
+        overrides=dict(policy_kwargs="dict(shared_actor=False, net_arch=dict(pi=[128, 128], vf=[128, 128]))"),
+    ),
     # fleets that change during the episode (zoo_configs/mcppo_dynamic.yml), every critic on that one recipe
     "dynamic": dict(
         _FROM_SCRATCH,

@@ -67,9 +67,14 @@ def read_entry(
         ``env_kwargs`` override is merged into the entry's (its keys win)
     :raises FileNotFoundError: when ``config`` is given and is no file
     """
-    config = shipped_config(config)
+    named, config = config, shipped_config(config)
     if config is not None and not Path(config).is_file():
-        raise FileNotFoundError(f"No hyperparameter file at {config}")
+        hint = ""
+        if isinstance(named, str) and str(named).startswith("fair_"):
+            hint = f" (the tuned entries are written by python -m sb3_multicritic.experiments tune-pick --critic {named[5:]})"
+        elif isinstance(named, str) and "/" not in named and not named.endswith(".yml"):
+            hint = " (neither a file nor the name of one in zoo_configs/)"
+        raise FileNotFoundError(f"No hyperparameter file at {config}{hint}")
     path = Path(config) if config is not None else default_config("mcppo")
     entry = validate_config(path, "mcppo").get(env_id) or {} if path else {}
     if overrides:
