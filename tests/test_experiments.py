@@ -676,3 +676,29 @@ def test_the_fair_profiles_take_each_critic_s_tuned_entry_and_the_joint_actor_ov
     assert all(spec.hyperparams["policy_kwargs"]["shared_actor"] is False for spec in joint), joint[0].hyperparams
     assert all(spec.hyperparams["policy_kwargs"]["shared_actor"] is True for spec in fair)
     assert {spec.critic: spec.hyperparams["learning_rate"] for spec in joint} == dict(single=1e-4, hybrid=2e-4, multi=3e-4)
+
+
+def test_the_cost_table_equals_a_hand_computation(tmp_path):
+    from sb3_multicritic.experiments.report import cost_lines
+
+    # per run and attempt the logged (steps, elapsed seconds); multi seed 1 resumed once and was stopped for an hour
+    logs = {
+        ("multi", 0): [[(1000, 10.0), (4000, 40.0), (7000, 70.0), (10000, 100.0)]],  # 100 steps/s
+        ("multi", 1): [[(1000, 20.0), (4000, 80.0), (7000, 140.0)], [(8000, 20.0), (9000, 3640.0), (12000, 3700.0)]],
+        ("single", 0): [[(1000, 5.0), (13000, 65.0), (25000, 125.0)]],  # 200 steps/s
+    }  # multi seed 1: 50 steps/s, resumed once, stopped for an hour (the window from 20 s to 3640 s: one rate of 0.3)
+    runs = []
+    for (critic, seed), attempts in logs.items():
+        run = dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=4, critic=critic, seed=seed, timesteps=3000)
+        for index, rows in enumerate(attempts):
+            folder = tmp_path / RunSpec(**run).name / "logs" / f"attempt_{index}"
+            folder.mkdir(parents=True)
+            text = "time/total_timesteps,time/time_elapsed\n" + "".join(f"{t},{e}\n" for t, e in rows)
+            (folder / "progress.csv").write_text(text)
+        runs.append({**run, "num_timesteps": attempts[-1][-1][0]})
+    table = "\n".join(cost_lines(tmp_path, runs))
+    multi_hours = (10000 / 100 + 12000 / 50) / 3600  # each run's steps at its median rate: the hour stopped not counted
+    assert f"| quad_envs/MultiQuadNav-v0 | 4 | multi | 2 | {multi_hours:.2f} | {np.median([100, 50]):,.0f} |" in table
+    assert f"| quad_envs/MultiQuadNav-v0 | 4 | single | 1 | {25000 / 200 / 3600:.2f} | 200 |" in table
+    assert table.index("| single |") < table.index("| multi |")  # the report's order of the arms
+    assert cost_lines(tmp_path / "nothing", runs) == []

@@ -367,6 +367,56 @@ def plateau_lines(
     return [*lines, ""]
 
 
+def training_rate(rows: list[dict[str, float]], window: float = 60.0) -> float:
+    """
+    A run's training steps/s from its log: the median, over its logged rows, of the steps over the seconds from the
+    row to the first later row of the same attempt at least ``window`` seconds on (SB3 logs whole seconds; a
+    resumed attempt's clock starts at 0), so that time the process spent stopped (paused, the machine asleep) does
+    not count; NaN without such a pair.
+    """
+    timed = [(row["time/total_timesteps"], row["time/time_elapsed"]) for row in rows if "time/time_elapsed" in row]
+    rates = []
+    for index, (steps, elapsed) in enumerate(timed):
+        for later_steps, later_elapsed in timed[index + 1 :]:
+            if later_elapsed < elapsed:  # the next attempt
+                break
+            if later_elapsed - elapsed >= window:
+                rates.append((later_steps - steps) / (later_elapsed - elapsed))
+                break
+    return float(np.median(rates)) if rates else float("nan")
+
+
+def cost_lines(root: str | Path, runs: list[dict[str, Any]]) -> list[str]:
+    """
+    What each cell cost: per run its steps/s (:func:`training_rate`) and the core-hours its steps take at that rate
+    (one core per run); per cell the core-hours summed and the median steps/s. Empty when no run has such a log.
+    """
+    cells: dict[tuple[str, int, str], list[tuple[float, float]]] = defaultdict(list)
+    for run in runs:
+        rows = progress_rows(Path(root) / _run_name(run))
+        rate = training_rate(rows)
+        if np.isfinite(rate):
+            steps = rows[-1].get("time/total_timesteps", run["num_timesteps"])
+            cells[(run["env_id"], run["n_drones"], run["critic"])].append((steps / rate, rate))
+    if not cells:
+        return []
+    lines = [
+        "## Cost",
+        "",
+        "Per cell: the core-hours its runs trained (each run's steps at its median logged steps/s, one core each; time",
+        "stopped and the evaluation not included) and the median of the runs' steps/s. Runs shared their machine with",
+        "other work, so the steps/s compare arms only roughly; `benchmarks/bench_train.py` measures them side by side.",
+        "",
+        "| env | n | critic | runs | core-hours | median steps/s |",
+        "| --- | ---: | --- | ---: | ---: | ---: |",
+    ]
+    for key in sorted(cells, key=_sort_key):
+        cell = cells[key]
+        hours, rate = sum(seconds for seconds, _ in cell) / 3600, float(np.median([rate for _, rate in cell]))
+        lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {len(cell)} | {hours:.2f} | {rate:,.0f} |")
+    return [*lines, ""]
+
+
 JOIN_KEY, DRIFT_KEY = "train/join_explained_variance", "train/absent_value_drift"
 
 
@@ -469,6 +519,7 @@ def write_report(root: str | Path, out: str | Path, title: str | None = None, po
     if missing:  # the tables cover complete runs only: say which are not
         lines += ["## Runs not in the tables", "", *(f"- `{name}`: {why}" for name, why in missing), ""]
     lines += ["## Tables", "", markdown_tables(summary), *plateau_lines(root, runs), *join_quality_lines(root, runs)]
+    lines += cost_lines(root, runs)
     lines += ["## Figures", ""]
     lines += [f"![{path.stem}](figures/{path.name})" for path in figures]
     out.mkdir(parents=True, exist_ok=True)
