@@ -164,3 +164,23 @@ def test_the_service_schedule_alternates_within_its_windows():
 def test_impossible_dynamic_settings_name_the_argument(kwargs, message):
     with pytest.raises(ValueError, match=message):
         MultiQuadNavEnv(n_drones=2, **kwargs)
+
+
+def test_the_evaluation_counts_the_drones_present_and_its_batched_form_agrees():
+    from sb3_multicritic.common.evaluation import evaluate, evaluate_vector
+
+    class Hover:  # the zero command holds position
+        def predict(self, obs, deterministic=True):
+            return np.zeros((*obs.shape[:-1], 12), dtype=np.float32), None
+
+    kwargs = dict(DYNAMIC, collision_mode="end", episode_seconds=3.0)
+    counted = []
+    callback = lambda s: counted.append((s["episode"], s["info"]["alive"].sum())) if s["step"] else None  # noqa: E731
+    metrics = evaluate(Hover(), MultiQuadNavEnv(**kwargs), episodes=2, seed=0, callback=callback)
+    by_hand = np.mean([np.mean([a for e, a in counted if e == episode]) for episode in (0, 1)])
+    assert metrics["mean_present"] == pytest.approx(by_hand) and 1.0 <= by_hand < 4.0
+    # the batched form plays its episodes at once, so on the same clock: it agrees where no absence schedule runs
+    kwargs.pop("absence_seconds")
+    metrics = evaluate(Hover(), MultiQuadNavEnv(**kwargs), episodes=2, seed=0)
+    batched = gym.make_vec(NAV, num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
+    assert evaluate_vector(Hover(), batched, seed=0)["mean_present"] == pytest.approx(metrics["mean_present"], abs=1e-9)

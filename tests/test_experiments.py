@@ -633,6 +633,7 @@ def test_the_value_quality_table_of_fleets_that_change_equals_a_hand_computation
     for seed in (0, 1):
         run = dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=2, critic="hybrid", seed=seed, timesteps=20_000)
         folder = tmp_path / RunSpec(**run).name / "logs" / "attempt_0"
+        run.update(aggregated_reward=100.0 * (seed + 1), mean_present=1.5 + seed)
         folder.mkdir(parents=True)
         heads, drift = rng.uniform(-1, 1, (20, 2)), rng.uniform(0, 1, 20)
         header = "time/total_timesteps,train/join_explained_variance_0,train/join_explained_variance_1,"
@@ -642,17 +643,21 @@ def test_the_value_quality_table_of_fleets_that_change_equals_a_hand_computation
         runs.append(run)
         tail = steps > 0.9 * steps[-1]  # the last tenth: the last 2 rows
         by_hand[seed] = (heads[tail].mean(), heads[tail].mean(axis=0), drift[tail].mean())
-    runs.append(dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=2, critic="single", seed=0, timesteps=20_000))
+    single = dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=2, critic="single", seed=0, timesteps=20_000)
+    runs.append({**single, "aggregated_reward": 90.0, "mean_present": 1.8})
     table = "\n".join(join_quality_lines(tmp_path, runs))
+    reward = np.array([100.0 / 1.5, 200.0 / 2.5])
     quality = np.array([by_hand[s][0] for s in (0, 1)])
     heads = np.mean([by_hand[s][1] for s in (0, 1)], axis=0)
     drift = np.array([by_hand[s][2] for s in (0, 1)])
     row = (
-        f"| quad_envs/MultiQuadNav-v0 | 2 | hybrid | 2 | {quality.mean():.3f} ± {quality.std(ddof=1):.3f} | "
+        f"| quad_envs/MultiQuadNav-v0 | 2 | hybrid | 2 | {reward.mean():.3f} ± {reward.std(ddof=1):.3f} | "
+        f"{quality.mean():.3f} ± {quality.std(ddof=1):.3f} | "
         f"{heads.min():.3f} | {heads.max():.3f} | {drift.mean():.3f} ± {drift.std(ddof=1):.3f} |"
     )
-    assert row in table and "| single |" not in table  # the single run has no such log (nor folder): no row
-    assert join_quality_lines(tmp_path, runs[2:]) == []
+    assert row in table
+    assert f"| quad_envs/MultiQuadNav-v0 | 2 | single | 1 | {90 / 1.8:.3f} | n/a | n/a | n/a | n/a |" in table  # no log
+    assert join_quality_lines(tmp_path, runs[2:]) == []  # without a run of several value heads: no table
 
 
 def test_the_fair_profiles_take_each_critic_s_tuned_entry_and_the_joint_actor_overrides_it(tmp_path, monkeypatch):

@@ -38,16 +38,18 @@ def evaluate(
         (``info["is_success"]`` at the end), ``collision_rate`` (episodes with any ``info["collided"]``),
         ``at_target_rate`` (mean of ``info["at_target"]`` at the end), ``closest_approach`` (the smallest distance
         between two alive drones in an episode, from ``info["positions"]``, mean over episodes; NaN without them),
-        ``episode_returns``, ``mean_length``, ``last_info``
+        ``mean_present`` (the number of agents ``info["alive"]`` says are present, mean over the steps and the
+        episodes; NaN without it: with agents that join and leave, ``aggregated_reward / mean_present`` is the
+        reward per agent present), ``episode_returns``, ``mean_length``, ``last_info``
     """
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
     reward_key = reward_key or getattr(model, "reward_key", None) or "reward_vector"
-    returns, successes, collisions, at_target, lengths, closest = [], [], [], [], [], []
+    returns, successes, collisions, at_target, lengths, closest, present = [], [], [], [], [], [], []
     info: dict[str, Any] = {}
     for episode in range(episodes):
         obs, info = env.reset(seed=None if seed is None else seed + episode)
-        total, collided, done, length, nearest = None, False, False, 0, np.inf
+        total, collided, done, length, nearest, alive = None, False, False, 0, np.inf, 0.0
         if callback is not None:
             callback(dict(episode=episode, step=0, obs=obs, reward=None, vector=None, info=info, done=False))
         while not done:
@@ -59,6 +61,7 @@ def evaluate(
             total = vector if total is None else total + vector
             collided |= bool(np.any(info.get("collided", False)))
             nearest = min(nearest, _closest_pair(info))
+            alive += float(np.sum(info["alive"])) if "alive" in info else np.nan
             length += 1
             done = terminated or truncated
             if callback is not None:
@@ -69,12 +72,16 @@ def evaluate(
         at_target.append(float(np.mean(info["at_target"])) if "at_target" in info else float("nan"))
         lengths.append(length)
         closest.append(nearest)
-    return dict(_summary(returns, successes, collisions, at_target, lengths, closest), last_info=info)
+        present.append(alive / max(length, 1))
+    return dict(_summary(returns, successes, collisions, at_target, lengths, closest, present), last_info=info)
 
 
-def _summary(returns: Any, successes: Any, collisions: Any, at_target: Any, lengths: Any, closest: Any) -> dict[str, Any]:
+def _summary(
+    returns: Any, successes: Any, collisions: Any, at_target: Any, lengths: Any, closest: Any, present: Any
+) -> dict[str, Any]:
     """The metrics of :func:`evaluate` from one value (one vector for ``returns``) per episode."""
     returns, closest = np.asarray(returns, dtype=np.float64), np.asarray(closest, dtype=np.float64)
+    present = np.asarray(present, dtype=np.float64)
     mean_returns = returns.mean(axis=0)
     return dict(
         per_agent_return=mean_returns.tolist(),
@@ -85,6 +92,7 @@ def _summary(returns: Any, successes: Any, collisions: Any, at_target: Any, leng
         at_target_rate=float(np.mean(at_target)),
         closest_approach=float(np.mean(np.where(np.isfinite(closest), closest, np.nan))),
         mean_length=float(np.mean(lengths)),
+        mean_present=float(np.mean(present)) if np.isfinite(present).all() else float("nan"),
         episode_returns=returns.tolist(),
     )
 
@@ -101,7 +109,8 @@ def evaluate_vector(
     :func:`evaluate` on a Gymnasium ``VectorEnv`` with same-step autoreset, all episodes at once: the first episode
     of every env, env e reset with seed ``seed + e`` (``env.num_envs`` episodes). quad_envs' batched envs play the
     episodes of their Bullet env reset with the same seeds, so this is :func:`evaluate` with ``episodes =
-    num_envs`` on the Bullet env, to within the simulators' agreement, many times faster.
+    num_envs`` on the Bullet env, to within the simulators' agreement, many times faster (not with a fleet's
+    ``absence_seconds``: its service schedule runs on the env's clock, which here all the episodes share).
 
     :return: the keys of :func:`evaluate` but ``last_info``
     """
@@ -110,6 +119,7 @@ def evaluate_vector(
     obs, info = env.reset(seed=seed)
     running, collided, success = np.ones(n, dtype=bool), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     totals, lengths, nearest, at_target = None, np.zeros(n, dtype=int), np.full(n, np.inf), np.full(n, np.nan)
+    present = np.zeros(n)
     while running.any():
         seen = obs if vec_normalize is None else vec_normalize.normalize_obs(obs)
         obs, reward, terminated, truncated, info = env.step(model.predict(seen, deterministic=deterministic)[0])
@@ -122,6 +132,8 @@ def evaluate_vector(
         if "collided" in step:
             collided |= running & np.asarray(step["collided"]).reshape(n, -1).any(axis=1)
         nearest = np.where(running, np.minimum(nearest, _closest_pairs(step, n)), nearest)
+        alive = np.asarray(step["alive"]).reshape(n, -1).sum(axis=1) if "alive" in step else np.full(n, np.nan)
+        present += np.where(running, alive, 0.0)
         lengths += running
         finishing = running & ended
         if "at_target" in step:
@@ -129,7 +141,7 @@ def evaluate_vector(
         if "is_success" in step:
             success[finishing] = np.asarray(step["is_success"], dtype=bool)[finishing]
         running &= ~ended
-    return _summary(totals, success, collided, at_target, lengths, nearest)
+    return _summary(totals, success, collided, at_target, lengths, nearest, present / np.maximum(lengths, 1))
 
 
 def _last_step_info(info: dict[str, Any], ended: np.ndarray) -> dict[str, np.ndarray]:

@@ -428,34 +428,44 @@ def join_quality_lines(root: str | Path, runs: list[dict[str, Any]]) -> list[str
     the whole rollout, each as mean ± sample SD over seeds. Empty for other runs.
     """
     cells: dict[tuple[str, int, str], list[list[dict[str, float]]]] = defaultdict(list)
+    per_present: dict[tuple[str, int, str], list[float]] = defaultdict(list)
     for run in runs:
-        rows = progress_rows(Path(root) / _run_name(run))
+        rows, key = progress_rows(Path(root) / _run_name(run)), (run["env_id"], run["n_drones"], run["critic"])
         if any(JOIN_KEY in row for row in rows):
-            cells[(run["env_id"], run["n_drones"], run["critic"])].append(rows)
+            cells[key].append(rows)
+        if run.get("mean_present"):
+            per_present[key].append(run["aggregated_reward"] / run["mean_present"])
     if not cells:
         return []
     lines = [
-        "## Value quality where drones appear",
+        "## Fleets that change: reward per drone present, value quality where drones appear",
         "",
         "Per run over the last tenth of training: `train/join_explained_variance` (how well each value head predicts its",
         "drone's return at the steps where the drone joins or comes back, over a rollout; the mean over heads, and the",
         "lowest and highest head, each the mean over seeds) and `train/absent_value_drift` (how far an update moved the",
-        "values of the drones absent from the whole rollout, in the reward's units). Mean ± sample SD over seeds.",
+        "values of the drones absent from the whole rollout, in the reward's units). The evaluation's aggregated reward",
+        "over the mean number of drones present (`mean_present`). Mean ± sample SD over seeds; a single critic has one",
+        "value head and no such log.",
         "",
-        "| env | n | critic | seeds | join explained variance | lowest head | highest head | absent value drift |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| env | n | critic | seeds | reward per drone present | join explained variance | lowest head | highest head "
+        "| absent value drift |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for key in sorted(cells, key=_sort_key):
-        logs, n = cells[key], key[1]
+    for key in sorted(set(cells) | set(per_present), key=_sort_key):
+        logs, n = cells.get(key, []), key[1]
         quality, drift = (
             _spread([last_tenth_mean(rows, JOIN_KEY) for rows in logs]),
             _spread([last_tenth_mean(rows, DRIFT_KEY) for rows in logs]),
         )
-        heads = np.array([[last_tenth_mean(rows, f"{JOIN_KEY}_{i}") for i in range(n)] for rows in logs])
+        heads = np.array([[last_tenth_mean(rows, f"{JOIN_KEY}_{i}") for i in range(n)] for rows in logs]).reshape(-1, n)
         per_head = np.nanmean(heads, axis=0) if np.isfinite(heads).any() else np.full(n, np.nan)
+        reward = _mean_sd(_spread(per_present.get(key, [])))
+        seeds = max(len(logs), len(per_present.get(key, [])))
         finite = per_head[np.isfinite(per_head)]
         low, high = (f"{finite.min():.3f}", f"{finite.max():.3f}") if len(finite) else ("n/a", "n/a")
-        lines.append(f"| {key[0]} | {n} | {key[2]} | {len(logs)} | {_mean_sd(quality)} | {low} | {high} | {_mean_sd(drift)} |")
+        lines.append(
+            f"| {key[0]} | {n} | {key[2]} | {seeds} | {reward} | {_mean_sd(quality)} | {low} | {high} | {_mean_sd(drift)} |"
+        )
     return [*lines, ""]
 
 
