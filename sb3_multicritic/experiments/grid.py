@@ -57,7 +57,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         critics=PAPER_CRITICS,
         n_drones=[4, 7],
         seeds=5,
-        timesteps=12_000_000,
+        timesteps=20_000_000,
         eval_episodes=100,
         overrides=dict(policy_kwargs="dict(shared_actor=False, net_arch=dict(pi=[128, 128], vf=[128, 128]))"),
     ),
