@@ -42,7 +42,7 @@ def _train(critic: str, scale: float, normalize_value: bool, steps: int) -> tupl
     return model, dict(model.logger.name_to_value)
 
 
-def _unscaled_return(model: MultiCriticPPO, scale: float, episodes: int = 40) -> float:
+def _unscaled_return(model: MultiCriticPPO, episodes: int = 40) -> float:
     env = MultiAgentGoalEnv(n_agents=2, reward_scales=[4.0, 1.0])
     total = 0.0
     for episode in range(episodes):
@@ -63,7 +63,7 @@ def test_a_thousand_times_larger_reward_changes_neither_the_value_loss_nor_the_p
     assert 0.1 < ratio < 10, (plain_logs["train/value_loss"], scaled_logs["train/value_loss"])
     assert scaled_logs["train/value_norm_std"] == pytest.approx(1000 * plain_logs["train/value_norm_std"], rel=0.5)
     random_return = -34.0 * 5 / 2  # about -34 per unit weight for a random policy (test_learning), weights 4 and 1
-    returns = _unscaled_return(plain, 1.0), _unscaled_return(scaled, 1000.0)
+    returns = _unscaled_return(plain), _unscaled_return(scaled)
     gain = returns[0] - random_return
     assert gain > 0 and abs(returns[1] - returns[0]) < 0.1 * gain, returns
     # Without normalization the value loss grows with the square of the scale.

@@ -255,7 +255,7 @@ def pick(
             )
         )
     best = max(reruns, key=lambda rerun: rerun["rerun_mean"])
-    path, entry = read_entry(env_id, config)
+    path, _ = read_entry(env_id, config)
     raw = (yaml.safe_load(Path(path).read_text()) or {})[env_id]
     chosen = {**raw, **convert_params(best["params"]), "critic": critic}
     header = (
