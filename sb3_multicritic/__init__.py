@@ -20,7 +20,7 @@ from sb3_multicritic.common.policies import (
     MultiCriticPolicy,
 )
 from sb3_multicritic.common.wrappers import VectorRewardWrapper
-from sb3_multicritic.ppo_multicritic import MultiCriticPPO
+from sb3_multicritic.ppo_multicritic import MultiCriticPPO, resize_fleet
 from sb3_multicritic.version import __version__ as __version__
 
 if "sb3_multicritic/MultiAgentGoal-v0" not in gym.registry:
@@ -39,5 +39,6 @@ __all__ = [
     "VectorRewardWrapper",
     "make_mo_env",
     "make_pettingzoo_env",
+    "resize_fleet",
     "similarity",
 ]

@@ -1,3 +1,4 @@
+from sb3_multicritic.ppo_multicritic.fleet_size import resize_fleet
 from sb3_multicritic.ppo_multicritic.policies import (
     CnnPolicy,
     MlpPolicy,
@@ -5,4 +6,4 @@ from sb3_multicritic.ppo_multicritic.policies import (
 )
 from sb3_multicritic.ppo_multicritic.ppo_multicritic import MultiCriticPPO
 
-__all__ = ["CnnPolicy", "MlpPolicy", "MultiCriticPPO", "MultiInputPolicy"]
+__all__ = ["CnnPolicy", "MlpPolicy", "MultiCriticPPO", "MultiInputPolicy", "resize_fleet"]
