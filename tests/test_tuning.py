@@ -88,6 +88,52 @@ def test_a_study_killed_mid_trial_resumes_from_its_storage_and_runs_only_the_mis
     assert len(after[TrialState.COMPLETE]) + len(after[TrialState.PRUNED]) + len(after[TrialState.FAIL]) == 5
 
 
+def test_a_continued_study_runs_the_startup_configurations_of_an_uninterrupted_one(tmp_path):
+    """The sampler's random start is seeded per process: without the enqueued startup configurations a second
+    process would draw the first process's first configuration again."""
+    from sb3_multicritic.experiments.tuning import startup_parameters, tune
+
+    config, storage = tmp_path / "toy.yml", tmp_path / "studies.log"
+    config.write_text(ENTRY)
+    settings = dict(
+        storage=str(storage),
+        env_id="sb3_multicritic/MultiAgentGoal-v0",
+        n_drones=None,
+        config=str(config),
+        timesteps=1024,
+        eval_episodes=1,
+        n_evaluations=1,
+        n_startup_trials=3,
+        seed=5,
+        log_folder=str(tmp_path / "logs"),
+    )
+    tune("single", trials=1, **settings)  # one process, one trial
+    counts = tune("single", trials=3, **settings)  # another process goes on
+    study = optuna.load_study(study_name=study_name("single"), storage=journal(storage))
+    assert counts["enqueued"] == 0 and counts.get("WAITING", 0) == 0
+    assert [trial.params for trial in study.trials] == startup_parameters(3, seed=5)
+    assert startup_parameters(3, seed=5) != startup_parameters(3, seed=6)
+
+
+def test_a_repeated_configuration_counts_once_by_the_mean_of_its_values(tmp_path):
+    from optuna.distributions import CategoricalDistribution
+
+    from sb3_multicritic.experiments.tuning import distinct_trials, repeated_trials
+
+    storage = tmp_path / "studies.log"
+    study = optuna.create_study(storage=journal(storage), study_name="fair_multi", direction="maximize")
+    distributions = {"n_epochs": CategoricalDistribution([5, 10, 20])}
+    for epochs, value in ((5, 2.0), (20, 1139.0), (5, 6.0), (20, 1107.0), (10, 50.0)):
+        study.add_trial(optuna.trial.create_trial(params={"n_epochs": epochs}, distributions=distributions, value=value))
+    assert repeated_trials(storage, "fair_multi") == 2 and repeated_trials(storage, "fair_single") == 0
+    groups = distinct_trials(storage, "fair_multi")
+    assert [(group["number"], group["values"], group["value"]) for group in groups] == [
+        (1, [1139.0, 1107.0], 1123.0),
+        (4, [50.0], 50.0),
+        (0, [2.0, 6.0], 4.0),
+    ]
+
+
 def test_every_arm_gets_the_same_study_settings():
     arguments = {critic: optimize_arguments(critic) for critic in ("single", "hybrid", "multi", "shared")}
     for critic, args in arguments.items():
@@ -138,6 +184,6 @@ def test_the_pick_re_runs_the_best_trials_on_fresh_seeds_and_writes_the_arm_s_en
     page = study_report(storage, tmp_path / "by_arm", trials=3)
     values = sorted((trial.value for trial in finished_trials(storage, "fair_shared")), reverse=True)
     within = sum(value >= values[0] - 0.1 * (values[0] - values[-1]) for value in values)
-    assert f"| shared | 3 of 3 | 0 | 0 | 0 | {values[0]:.4g} | {sorted(values)[1]:.4g} | {within} of 3 |" in page
-    assert "| single | 0 of 3 | 0 | 0 | 0 | n/a | n/a | n/a |" in page
+    assert f"| shared | 3 of 3 | 0 | 0 | 0 | 0 | {values[0]:.4g} | {sorted(values)[1]:.4g} | {within} of 3 |" in page
+    assert "| single | 0 of 3 | 0 | 0 | 0 | 0 | n/a | n/a | n/a |" in page
     assert f"mean {chosen['rerun_mean']:.4g} **chosen**" in page and "fair_shared.yml" in page

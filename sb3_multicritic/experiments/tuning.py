@@ -10,6 +10,13 @@ Optuna journal file (one study per arm, ``fair_<critic>``), meant to be committe
 has no heartbeat, so a trial whose process was killed would stay RUNNING for ever and count as run:
 :func:`prepare_study` marks such trials failed and enqueues their parameters, so that a resumed study runs exactly
 the missing trials (one machine at a time on a journal).
+
+The sampler's random start is seeded per process, so every process that continues a study would draw the same first
+parameters again. The startup trials' parameters are therefore drawn once, from the seed alone
+(:func:`startup_parameters`, what an uninterrupted study's TPE start draws), and enqueued where the study lacks them:
+every arm runs the same ``n_startup_trials`` configurations, whichever process runs them. A configuration run twice
+(a study continued before this rule) counts once toward the trials and its values are averaged
+(:func:`distinct_trials`); the repeats measure the trial's noise.
 """
 
 from pathlib import Path
@@ -74,30 +81,81 @@ def journal(storage: str | Path) -> Any:
     return optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(storage)))
 
 
-def prepare_study(storage: str | Path, name: str) -> dict[str, int]:
+def startup_parameters(n_startup_trials: int = TUNING["n_startup_trials"], seed: int = TUNING["seed"]) -> list[dict]:
+    """
+    The parameters of a study's first ``n_startup_trials`` trials: Optuna's ``RandomSampler(seed)`` over
+    :data:`SEARCH_SPACE`, the draws the TPE sampler's random start makes in a process that runs the study from its
+    first trial.
+    """
+    import optuna
+
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=seed))
+    draws = []
+    for _ in range(n_startup_trials):
+        trial = study.ask()
+        draws.append(sample_params(trial))
+        study.tell(trial, 0.0)
+    return draws
+
+
+def prepare_study(
+    storage: str | Path,
+    name: str,
+    n_startup_trials: int = TUNING["n_startup_trials"],
+    seed: int = TUNING["seed"],
+) -> dict[str, int]:
     """
     Before a study goes on: its RUNNING trials (left by a killed process; run one study process per machine) marked
-    failed and their parameters enqueued to be run again.
+    failed and their parameters enqueued to be run again (unless a trial has them already), then each of the
+    :func:`startup_parameters` that no trial of the study has (waiting, complete or pruned) enqueued, in order (the
+    study created, maximizing, if it does not exist).
 
-    :return: the number of trials per state after the change, and ``requeued``
+    :return: the number of trials per state after the change, ``requeued`` (stale trials) and ``enqueued`` (startup
+        configurations added)
     """
     import optuna
     from optuna.trial import TrialState
 
     store = journal(storage)
-    try:
-        study = optuna.load_study(study_name=name, storage=store)
-    except KeyError:
-        return {"requeued": 0}
+    study = optuna.create_study(storage=store, study_name=name, direction="maximize", load_if_exists=True)
+    kept = (TrialState.WAITING, TrialState.COMPLETE, TrialState.PRUNED)
+    have = [_parameters(trial) for trial in study.get_trials(deepcopy=False, states=kept)]
     stale = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
     for trial in stale:
         store.set_trial_state_values(trial._trial_id, state=TrialState.FAIL)
-        if trial.params:
+        if trial.params and trial.params not in have:
             study.enqueue_trial(trial.params, user_attrs={"requeued_from": trial.number})
-    counts: dict[str, int] = {"requeued": len(stale)}
+            have.append(dict(trial.params))
+    enqueued = 0
+    for index, params in enumerate(startup_parameters(n_startup_trials, seed)):
+        if params not in have:
+            study.enqueue_trial(params, user_attrs={"startup": index})
+            enqueued += 1
+    counts: dict[str, int] = {"requeued": len(stale), "enqueued": enqueued}
     for trial in study.get_trials(deepcopy=False):
         counts[trial.state.name] = counts.get(trial.state.name, 0) + 1
     return counts
+
+
+def _parameters(trial: Any) -> dict[str, Any]:
+    """A trial's parameters: sampled (``params``) or, while it waits, enqueued (``system_attrs["fixed_params"]``)."""
+    return dict(trial.params or trial.system_attrs.get("fixed_params", {}))
+
+
+def repeated_trials(storage: str | Path, name: str) -> int:
+    """How many of the study's complete or pruned trials repeat the configuration of an earlier one."""
+    import optuna
+    from optuna.trial import TrialState
+
+    try:
+        study = optuna.load_study(study_name=name, storage=journal(storage))
+    except KeyError:
+        return 0
+    seen: list[dict] = []
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)):
+        if trial.params not in seen:
+            seen.append(trial.params)
+    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED))) - len(seen)
 
 
 def optimize_arguments(
@@ -163,8 +221,9 @@ def optimize_arguments(
 
 def tune(critic: str, **settings: Any) -> dict[str, int]:
     """
-    Run (or continue) one arm's study to its number of trials: stale trials re-queued (:func:`prepare_study`), then
-    the zoo launcher's ``optimize`` (which needs the ``[zoo]`` extra).
+    Run (or continue) one arm's study to its number of distinct configurations: stale trials re-queued and the
+    startup configurations enqueued (:func:`prepare_study`), then the zoo launcher's ``optimize`` (which needs the
+    ``[zoo]`` extra), its trial count raised by the study's repeated configurations (:func:`repeated_trials`).
 
     :param settings: :func:`optimize_arguments`' keywords
     :return: the number of trials per state when it ends
@@ -172,9 +231,14 @@ def tune(critic: str, **settings: Any) -> dict[str, int]:
     from sb3_multicritic.zoo.__main__ import main
 
     storage = settings.get("storage", TUNING["storage"])
-    prepare_study(storage, study_name(critic))
-    main(optimize_arguments(critic, **settings))
-    return prepare_study(storage, study_name(critic))
+    startup = dict(
+        n_startup_trials=settings.get("n_startup_trials", TUNING["n_startup_trials"]),
+        seed=settings.get("seed", TUNING["seed"]),
+    )
+    prepare_study(storage, study_name(critic), **startup)
+    trials = settings.pop("trials", TUNING["trials"]) + repeated_trials(storage, study_name(critic))
+    main(optimize_arguments(critic, trials=trials, **settings))
+    return prepare_study(storage, study_name(critic), **startup)
 
 
 #: The choice after the study: each arm's best ``top`` trials re-run on ``seeds`` fresh seeds from ``first_seed``.
@@ -188,6 +252,21 @@ def finished_trials(storage: str | Path, name: str) -> list[Any]:
 
     study = optuna.load_study(study_name=name, storage=journal(storage))
     return sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda trial: -trial.value)
+
+
+def distinct_trials(storage: str | Path, name: str) -> list[dict[str, Any]]:
+    """
+    The study's complete trials by configuration, best first: for each distinct parameter set its first trial's
+    ``number``, its ``params``, the ``values`` of every complete trial that ran it and their mean, ``value``.
+    """
+    groups: dict[str, dict[str, Any]] = {}
+    for trial in sorted(finished_trials(storage, name), key=lambda trial: trial.number):
+        key = repr(sorted(trial.params.items()))
+        group = groups.setdefault(key, dict(number=trial.number, params=trial.params, values=[]))
+        group["values"].append(trial.value)
+    for group in groups.values():
+        group["value"] = sum(group["values"]) / len(group["values"])
+    return sorted(groups.values(), key=lambda group: -group["value"])
 
 
 def pick(
@@ -225,13 +304,13 @@ def pick(
     from sb3_multicritic.zoo.entry import read_entry
 
     name = study_name(critic)
-    done = finished_trials(storage, name)
+    done = distinct_trials(storage, name)
     if len(done) < trials:
         raise ValueError(f"study {name} in {storage} has {len(done)} of its {trials} trials complete: run tune first")
     root = Path(root)
     reruns = []
     for trial in done[:top]:
-        folder = root / f"trial_{trial.number}"
+        folder = root / f"trial_{trial['number']}"
         specs = grid(
             env_id,
             [n_drones],
@@ -240,16 +319,16 @@ def pick(
             timesteps,
             eval_episodes=eval_episodes,
             config=config,
-            overrides=convert_params(trial.params),
+            overrides=convert_params(trial["params"]),
             first_seed=first_seed,
         )
         run_grid(specs, folder, workers=workers)
         values = [run["aggregated_reward"] for run in collect(folder)]
         reruns.append(
             dict(
-                trial=trial.number,
-                value=trial.value,
-                params=trial.params,
+                trial=trial["number"],
+                value=trial["value"],
+                params=trial["params"],
                 rerun_values=values,
                 rerun_mean=sum(values) / len(values),
             )
@@ -268,13 +347,18 @@ def pick(
         critic=critic,
         study=name,
         storage=str(storage),
-        trials=[dict(number=t.number, value=t.value, params=t.params) for t in done],
+        trials=done,
         reruns=reruns,
         chosen=best["trial"],
         entry_file=str(entry_file),
     )
     write_json_atomically(root / "summary.json", json.loads(json.dumps(summary, default=str)))
     return summary
+
+
+def _configuration_line(group: dict[str, Any]) -> str:
+    values = f" (mean of {', '.join(f'{value:.4g}' for value in group['values'])})" if len(group["values"]) > 1 else ""
+    return f"- trial {group['number']}: {group['value']:.4g}{values} ({_format_params(group['params'])})"
 
 
 def _format_params(params: dict[str, Any]) -> str:
@@ -289,10 +373,11 @@ def study_report(
     best: int = 5,
 ) -> str:
     """
-    The studies' summary as markdown: per arm its trials (complete, pruned, failed, running, of ``trials``), the
-    ``best`` best complete trials with their parameters, how flat the optimum is (the complete trials' values: best,
-    median, how many within a tenth of their range of the best), and, once ``tune-pick`` ran, the re-runs
-    of the best trials on fresh seeds and the chosen one (``reruns/<critic>/summary.json``).
+    The studies' summary as markdown: per arm its trials (distinct complete configurations of ``trials``, the
+    repeats among the complete trials, pruned, failed, running), the ``best`` best configurations with their
+    parameters (a repeated one by the mean of its values, each listed), how flat the optimum is (the configurations'
+    values: best, median, how many within a tenth of their range of the best), and, once ``tune-pick`` ran, the
+    re-runs of the best trials on fresh seeds and the chosen one (``reruns/<critic>/summary.json``).
     """
     import json
 
@@ -310,21 +395,24 @@ def study_report(
         f"and pruner; every trial scored by {TUNING['eval_episodes']} deterministic Bullet episodes of the task's "
         "evaluation settings). Written by `python -m sb3_multicritic.experiments tune-report`.",
         "",
-        "How flat the optimum is: the complete trials within a tenth of their range (best - worst) of the best.",
+        "How flat the optimum is: the configurations within a tenth of their range (best - worst) of the best. A",
+        "configuration run twice (a study continued before the startup configurations were drawn from the seed alone)",
+        "counts once, by the mean of its values; its repeats measure a trial's noise.",
         "",
-        "| arm | complete | pruned | failed | running | best | median | within a tenth of the range of the best |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| arm | complete | repeats | pruned | failed | running | best | median | within a tenth of the range of the best |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     details = []
     for critic in critics:
         name = study_name(critic)
         if name not in names:
-            lines.append(f"| {critic} | 0 of {trials} | 0 | 0 | 0 | n/a | n/a | n/a |")
+            lines.append(f"| {critic} | 0 of {trials} | 0 | 0 | 0 | 0 | n/a | n/a | n/a |")
             continue
         study = optuna.load_study(study_name=name, storage=storage_object)
         states = [trial.state for trial in study.trials]
-        done = sorted((t for t in study.trials if t.state == TrialState.COMPLETE), key=lambda t: -t.value)
-        values = np.array([trial.value for trial in done])
+        done = distinct_trials(storage, name)
+        repeats = sum(len(group["values"]) - 1 for group in done)
+        values = np.array([group["value"] for group in done])
         if len(values):
             top, median = values[0], float(np.median(values))
             near = int(np.sum(values >= top - 0.1 * (top - values[-1])))
@@ -332,9 +420,11 @@ def study_report(
         else:
             numbers = "n/a | n/a | n/a"
         counts = [states.count(state) for state in (TrialState.PRUNED, TrialState.FAIL, TrialState.RUNNING)]
-        lines.append(f"| {critic} | {len(done)} of {trials} | {counts[0]} | {counts[1]} | {counts[2]} | {numbers} |")
-        details += [f"## {critic}: the best {min(best, len(done))} trials", ""]
-        details += [f"- trial {t.number}: {t.value:.4g} ({_format_params(t.params)})" for t in done[:best]] or ["- none yet"]
+        lines.append(
+            f"| {critic} | {len(done)} of {trials} | {repeats} | {counts[0]} | {counts[1]} | {counts[2]} | {numbers} |"
+        )
+        details += [f"## {critic}: the best {min(best, len(done))} configurations", ""]
+        details += [_configuration_line(group) for group in done[:best]] or ["- none yet"]
         summary_path = Path(reruns) / critic / "summary.json"
         if summary_path.exists():
             summary = json.loads(summary_path.read_text())
@@ -355,11 +445,14 @@ __all__ = [
     "SEARCH_SPACE",
     "TUNING",
     "convert_params",
+    "distinct_trials",
     "finished_trials",
     "optimize_arguments",
     "pick",
     "prepare_study",
+    "repeated_trials",
     "sample_params",
+    "startup_parameters",
     "study_report",
     "tune",
 ]
