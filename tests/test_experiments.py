@@ -707,3 +707,48 @@ def test_the_cost_table_equals_a_hand_computation(tmp_path):
     assert f"| quad_envs/MultiQuadNav-v0 | 4 | single | 1 | {25000 / 200 / 3600:.2f} | 200 |" in table
     assert table.index("| single |") < table.index("| multi |")  # the report's order of the arms
     assert cost_lines(tmp_path / "nothing", runs) == []
+
+
+def test_the_report_regenerates_from_the_committed_files_alone_and_says_what_the_profile_lacks(tmp_path, monkeypatch):
+    """Two cells (n = 2 single and multi, 2 seeds), thinned, then only what git keeps of them copied: config.json,
+    metrics.json and the lean logs; the copy's report equals the original's, and against a profile of three seeds
+    the completeness table names the missing seed and what the complete runs recorded."""
+    import shutil
+    import subprocess
+
+    from sb3_multicritic.experiments.grid import PROFILES
+    from sb3_multicritic.experiments.report import thin_logs
+
+    root = tmp_path / "runs"
+    run_grid(tiny_grid(), root, workers=2)
+    thin_logs(root)
+    committed = tmp_path / "clone"
+    kept = [
+        path for path in root.rglob("*") if path.is_file() and path.name in ("config.json", "metrics.json", "progress.csv.gz")
+    ]
+    assert len(kept) == 12  # 4 runs x (config, metrics, one attempt's log)
+    ignored = subprocess.run(  # what the repository's .gitignore keeps of a run folder under docs/results
+        [
+            "git",
+            "check-ignore",
+            "--no-index",
+            *(f"docs/results/x/runs/{p.relative_to(root)}" for p in root.rglob("*") if p.is_file()),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).parents[1],
+    ).stdout.split()
+    assert {Path(name).name for name in ignored} >= {"model.zip", "run.lock"} and not any(
+        Path(name).name in ("config.json", "metrics.json", "progress.csv.gz") for name in ignored
+    )
+    for path in kept:
+        (committed / path.relative_to(root)).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(path, committed / path.relative_to(root))
+    profile = dict(env_id="quad_envs/MultiQuadNav-v0", critics=["single", "multi"], n_drones=[2], seeds=3, timesteps=512)
+    monkeypatch.setitem(PROFILES, "two-cells", profile)
+    before = write_report(root, tmp_path / "before", profile="two-cells").read_text()
+    after = write_report(committed, tmp_path / "after", profile="two-cells").read_text()
+    assert after == before
+    assert "4 of 6 runs complete at 512 steps (seeds 0-2 per cell)" in after
+    for critic in ("single", "multi"):
+        assert f"| 2 | {critic} | 2 of 3 | 2 | float32 (2) | False (2) |" in after

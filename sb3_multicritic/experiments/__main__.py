@@ -7,6 +7,7 @@ python -m sb3_multicritic.experiments run --profile local --root results/joint -
 python -m sb3_multicritic.experiments run --profile quick --root results/wind --env-kwargs wind:gusts
 python -m sb3_multicritic.experiments run --profile paper --root results/paper --backend ray --ray-address auto
 python -m sb3_multicritic.experiments report --root results/quick --out docs/results
+python -m sb3_multicritic.experiments report --root docs/results/fair/runs --out docs/results/fair --profile fair
 python -m sb3_multicritic.experiments thin --root results/quick
 python -m sb3_multicritic.experiments tune --critic multi   (the fair comparison's study of one arm; needs [zoo])
 python -m sb3_multicritic.experiments tune-pick --critic multi   (its best trials on fresh seeds: zoo_configs/fair_multi.yml)
@@ -75,6 +76,9 @@ def main(argv: list[str] | None = None) -> None:
     report.add_argument(
         "--pool-precisions", action="store_true", help="pool runs of different precision in one cell (said in the header)"
     )
+    report.add_argument(
+        "--profile", choices=sorted(PROFILES), help="the grid profile of the runs: the report opens with its completeness"
+    )
     tune = commands.add_parser("tune", help="run or continue one arm's Optuna study (the fair comparison's tuning)")
     tune.add_argument("--critic", choices=CRITIC_MODES, required=True)
     for key, value in TUNING.items():
@@ -111,7 +115,7 @@ def main(argv: list[str] | None = None) -> None:
     console = Console()
 
     if args.command == "report":
-        console.print(f"wrote {write_report(args.root, args.out, args.title, args.pool_precisions)}")
+        console.print(f"wrote {write_report(args.root, args.out, args.title, args.pool_precisions, args.profile)}")
         return
     if args.command == "tune":
         settings = {key: getattr(args, key) for key in TUNING}

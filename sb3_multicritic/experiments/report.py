@@ -469,19 +469,72 @@ def join_quality_lines(root: str | Path, runs: list[dict[str, Any]]) -> list[str
     return [*lines, ""]
 
 
+def completeness_lines(runs: list[dict[str, Any]], profile: str) -> list[str]:
+    """
+    The runs of a grid profile (:data:`~sb3_multicritic.experiments.grid.PROFILES`) against the complete runs: per
+    (n, critic) cell the seeds complete at the profile's budget and the missing ones, and the precisions and
+    ``normalize_value`` settings the complete runs recorded ("not recorded" for a run from before the record).
+    """
+    from sb3_multicritic.experiments.grid import PROFILES
+
+    settings = PROFILES[profile]
+    seeds = list(range(settings["seeds"]))
+    done = {
+        (run["n_drones"], run["critic"], run["seed"]): run
+        for run in runs
+        if run["env_id"] == settings["env_id"] and run.get("num_timesteps", run["timesteps"]) >= settings["timesteps"]
+    }
+    rows, total = [], 0
+    for n in settings["n_drones"]:
+        for critic in settings["critics"]:
+            have = [done[(n, critic, seed)] for seed in seeds if (n, critic, seed) in done]
+            missing = [seed for seed in seeds if (n, critic, seed) not in done]
+            total += len(have)
+
+            def recorded(key: str) -> str:
+                counts = Counter(str(run.get(key, "not recorded")) for run in have)
+                return ", ".join(f"{value} ({count})" for value, count in sorted(counts.items())) or "-"
+
+            gaps = ", ".join(map(str, missing)) or "none"
+            rows.append(
+                f"| {n} | {critic} | {len(have)} of {len(seeds)} | {gaps} | {recorded('precision')} | "
+                f"{recorded('normalize_value')} |"
+            )
+    expected = len(settings["n_drones"]) * len(settings["critics"]) * len(seeds)
+    return [
+        f"## Completeness against the `{profile}` profile",
+        "",
+        f"{total} of {expected} runs complete at {settings['timesteps']:,} steps (seeds {seeds[0]}-{seeds[-1]} per "
+        "cell), with the precision and value normalization each complete run recorded (runs: their count).",
+        "",
+        "| n | critic | complete | missing seeds | precision | normalize_value |",
+        "| ---: | --- | ---: | --- | --- | --- |",
+        *rows,
+        "",
+    ]
+
+
 def _mean_sd(spread: dict[str, Any]) -> str:
     if not np.isfinite(spread["mean"]):
         return "n/a"
     return f"{spread['mean']:.3f} ± {spread['sd']:.3f}" if np.isfinite(spread["sd"]) else f"{spread['mean']:.3f}"
 
 
-def write_report(root: str | Path, out: str | Path, title: str | None = None, pool_precisions: bool = False) -> Path:
+def write_report(
+    root: str | Path,
+    out: str | Path,
+    title: str | None = None,
+    pool_precisions: bool = False,
+    profile: str | None = None,
+) -> Path:
     """
     ``report.md`` (the tables) and, per env and n, learning curves of the aggregated reward, the similarity and the
     episode length (mean and spread over seeds, one line per critic) and radar plots, under ``out``.
 
     :param title: what the runs are (e.g. the grid's profile), in the report's heading
     :param pool_precisions: pool runs of different precision in one cell (:func:`summarize`), said in the header
+    :param profile: the grid profile the runs belong to: the report opens with its completeness
+        (:func:`completeness_lines`)
     :return: the path of ``report.md``
     """
     from sb3_multicritic.plots import plot_learning_curves_from_logs, plot_radar
@@ -524,6 +577,7 @@ def write_report(root: str | Path, out: str | Path, title: str | None = None, po
             "each cell* says which); this report was written with `--pool-precisions`.",
             "",
         ]
+    lines += completeness_lines(runs, profile) if profile else []
     lines += setup_lines(runs)
     missing = incomplete(root)
     if missing:  # the tables cover complete runs only: say which are not
