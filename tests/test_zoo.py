@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import pytest
+import torch as th
 import yaml
 
 from sb3_multicritic import MultiCriticPPO
@@ -191,3 +192,30 @@ def test_an_entry_with_vectorization_mode_trains_on_the_batched_env(tmp_path, mo
     assert len(made) == 1 and isinstance(made[0], GymnasiumVecEnv) and made[0].num_envs == 2
     assert made[0].info_keys == {"is_success"}
     assert len(list(tmp_path.glob("mcppo/*/*.zip"))) == 1
+
+
+def test_a_trained_agent_continues_on_a_fleet_of_another_size(tmp_path):
+    """``-i`` with a model of 2 agents and ``--env-kwargs n_agents:3``: the launcher resizes it (resize_fleet), so
+    the shared actor and the shared critic go on (a learning rate of 0 keeps them as they were)."""
+    env_id = "sb3_multicritic/MultiAgentGoal-v0"
+    config = tmp_path / "fleet.yml"
+    config.write_text(
+        f"{env_id}:\n  n_envs: 2\n  n_timesteps: 256\n  policy: MlpPolicy\n  n_steps: 64\n  batch_size: 64\n"
+        '  critic: shared\n  policy_kwargs: "dict(shared_actor=True, net_arch=dict(pi=[16], vf=[16]))"\n'
+        "  env_kwargs:\n    n_agents: 2\n"
+    )
+    common = ["train", "--algo", "mcppo", "--env", env_id, "--conf-file", str(config), "--eval-freq", "-1", "--seed", "0"]
+    main([*common, "-f", str(tmp_path / "small")])
+    (small_zip,) = (tmp_path / "small").glob("mcppo/*/*.zip")
+    main(
+        [*common, "-f", str(tmp_path / "large"), "-i", str(small_zip), "--env-kwargs", "n_agents:3"]
+        + ["-params", "learning_rate:0.0"]
+    )
+    (large_zip,) = (tmp_path / "large").glob("mcppo/*/*.zip")
+    small, large = MultiCriticPPO.load(small_zip), MultiCriticPPO.load(large_zip)
+    assert small.n_critics == 2 and large.n_critics == 3 and large.critic == "shared" and large.num_timesteps >= 256
+    before, after = small.policy.state_dict(), large.policy.state_dict()
+    carried = [key for key in before if key != "log_std" and before[key].shape == after[key].shape]
+    assert any("value" in key for key in carried) and any("action" in key for key in carried)
+    for key in carried:
+        assert th.equal(before[key], after[key]), key

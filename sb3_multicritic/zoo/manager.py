@@ -6,11 +6,14 @@ head-on starts) unless ``--eval-env-kwargs`` is given. The training env
 of an entry with ``vectorization_mode: vector_entry_point`` is the id's batched env (``gymnasium.make_vec(...,
 "vector_entry_point")`` in :class:`~sb3_multicritic.common.vec_env.GymnasiumVecEnv`, whose per-env info dicts get
 the keys ``info_keys``, default all); evaluation envs stay rl_zoo3's (the Bullet env for the quadcopter ids, the
-reference physics)."""
+reference physics). ``--trained-agent`` (``-i``) continues a model on a fleet of another size (``--env-kwargs
+n_drones:N``, or the entry's): :func:`~sb3_multicritic.resize_fleet` carries its shared actor and shared critic over
+(a fleet-size curriculum)."""
 
 from typing import Any
 
 from rl_zoo3 import exp_manager
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_multicritic.common.evaluation import evaluation_env_kwargs
@@ -66,3 +69,20 @@ class ExperimentManager(exp_manager.ExperimentManager):
         if self.vec_env_wrapper is not None:
             env = self.vec_env_wrapper(env)
         return self._maybe_normalize(env, eval_env)
+
+    def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv) -> BaseAlgorithm:
+        """rl_zoo3's, unless the trained agent is a ``mcppo`` model of another number of agents than ``env``: then
+        :func:`~sb3_multicritic.resize_fleet` of it, with the entry's arguments (``policy_kwargs`` and ``policy``
+        kept from the model, as rl_zoo3 keeps them)."""
+        if self.algo == "mcppo":
+            from sb3_multicritic import MultiCriticPPO, resize_fleet
+
+            saved = MultiCriticPPO.load(self.trained_agent, device=self.device)
+            if saved.observation_space != env.observation_space:
+                arguments = {key: value for key, value in hyperparams.items() if key not in ("policy", "policy_kwargs")}
+                resized = resize_fleet(
+                    saved, env, seed=self.seed, tensorboard_log=self.tensorboard_log, verbose=self.verbose, **arguments
+                )
+                print(f"Loaded the pretrained agent of {saved.n_critics} agents, resized to {resized.n_critics}")
+                return resized
+        return super()._load_pretrained_agent(hyperparams, env)
