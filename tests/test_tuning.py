@@ -34,21 +34,16 @@ def _counts(storage, name):
     return {state: [t for t in trials if t.state == state] for state in TrialState}
 
 
-def test_a_study_killed_mid_trial_resumes_from_its_storage_and_runs_only_the_missing_trials(tmp_path):
+def _toy_study(tmp_path, **settings):
+    """A study's settings on the toy env (its entry written to ``tmp_path``), with ``settings`` replacing them."""
     config, storage = tmp_path / "toy.yml", tmp_path / "studies.log"
     config.write_text(ENTRY)
-    settings = dict(
-        storage=str(storage),
-        env_id="sb3_multicritic/MultiAgentGoal-v0",
-        n_drones=None,
-        config=str(config),
-        trials=4,
-        timesteps=4096,
-        eval_episodes=2,
-        n_evaluations=2,
-        n_startup_trials=1,
-        log_folder=str(tmp_path / "logs"),
-    )
+    defaults = dict(env_id="sb3_multicritic/MultiAgentGoal-v0", n_drones=None, eval_episodes=2, n_evaluations=2)
+    return dict(defaults, storage=str(storage), config=str(config), log_folder=str(tmp_path / "logs"), **settings), storage
+
+
+def test_a_study_killed_mid_trial_resumes_from_its_storage_and_runs_only_the_missing_trials(tmp_path):
+    settings, storage = _toy_study(tmp_path, trials=4, timesteps=4096, n_startup_trials=1)
     script = f"from sb3_multicritic.experiments.tuning import tune; tune('multi', **{settings!r})"
     name = study_name("multi")
     process = subprocess.Popen([sys.executable, "-c", script], cwd=tmp_path, start_new_session=True)
@@ -93,20 +88,7 @@ def test_a_continued_study_runs_the_startup_configurations_of_an_uninterrupted_o
     process would draw the first process's first configuration again."""
     from sb3_multicritic.experiments.tuning import startup_parameters, tune
 
-    config, storage = tmp_path / "toy.yml", tmp_path / "studies.log"
-    config.write_text(ENTRY)
-    settings = dict(
-        storage=str(storage),
-        env_id="sb3_multicritic/MultiAgentGoal-v0",
-        n_drones=None,
-        config=str(config),
-        timesteps=1024,
-        eval_episodes=1,
-        n_evaluations=1,
-        n_startup_trials=3,
-        seed=5,
-        log_folder=str(tmp_path / "logs"),
-    )
+    settings, storage = _toy_study(tmp_path, timesteps=1024, eval_episodes=1, n_evaluations=1, n_startup_trials=3, seed=5)
     tune("single", trials=1, **settings)  # one process, one trial
     counts = tune("single", trials=3, **settings)  # another process goes on
     study = optuna.load_study(study_name=study_name("single"), storage=journal(storage))
