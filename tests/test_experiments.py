@@ -752,3 +752,19 @@ def test_the_report_regenerates_from_the_committed_files_alone_and_says_what_the
     assert "4 of 6 runs complete at 512 steps (seeds 0-2 per cell)" in after
     for critic in ("single", "multi"):
         assert f"| 2 | {critic} | 2 of 3 | 2 | float32 (2) | False (2) |" in after
+
+
+def test_the_setup_lists_a_machine_once_however_its_records_differ_in_what_it_leaves_out():
+    from sb3_multicritic.experiments.report import setup_lines
+
+    machine = dict(platform="Linux", cpu_model="AMD EPYC", cpus=2, python="3.11", torch="2.13", native_bfloat16=True)
+    machine.update(stable_baselines3="2.9", gymnasium="1.4")
+    runs = [
+        dict(timesteps=100, seed=seed, eval_episodes=2, hyperparams={}, critic="multi", wall_seconds=60.0, machine=m)
+        for seed, m in enumerate([dict(machine, cpu_flags="a"), dict(machine, cpu_flags="b"), dict(machine, cpus=4)])
+    ]
+    lines = setup_lines(runs)
+    machines = [line for line in lines if line.startswith("- Machine")]
+    assert len(machines) == 2 and machines[0].startswith("- Machine (2 runs): Linux, AMD EPYC, 2 CPUs")
+    assert "- Machine (1 run): Linux, AMD EPYC, 4 CPUs" in machines[1]
+    assert any("last attempt: 0.05 h in all (median 60 s per run" in line for line in lines)

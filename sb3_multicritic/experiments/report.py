@@ -126,6 +126,20 @@ def summarize(
     return summary
 
 
+def _machine_line(m: dict[str, Any]) -> str:
+    """A run's machine record as the setup lists it (runs whose records differ only in what it leaves out count as
+    one machine)."""
+    return (
+        f"{m['platform']}"
+        + (f", {m['cpu_model']}" if m.get("cpu_model") else "")
+        + f", {m['cpus']} CPUs, Python {m['python']}, "
+        f"torch {m['torch']}, Stable-Baselines3 {m['stable_baselines3']}, Gymnasium {m['gymnasium']}"
+        + {True: ", native bfloat16", False: ", no native bfloat16 (mixed_precision hidden layers in float32)"}.get(
+            m.get("native_bfloat16"), ""
+        )
+    )
+
+
 def setup_lines(runs: list[dict[str, Any]]) -> list[str]:
     """What the runs were: budget, seeds, evaluation episodes, hyperparameters, wall time and machine."""
     budgets = sorted({run["timesteps"] for run in runs})
@@ -148,21 +162,12 @@ def setup_lines(runs: list[dict[str, Any]]) -> list[str]:
     walls = [run["wall_seconds"] for run in runs if "wall_seconds" in run]
     if walls:
         lines.append(
-            f"- Wall time: {sum(walls) / 3600:.2f} h of runs in all (median {np.median(walls):.0f} s per run, one core each)."
+            f"- Wall time of each run's last attempt: {sum(walls) / 3600:.2f} h in all (median {np.median(walls):.0f} s "
+            "per run, one core each; a resumed run's earlier attempts are not in it, the cost table has every step)."
         )
-    machines = Counter(json.dumps(run["machine"], sort_keys=True) for run in runs if "machine" in run)
+    machines = Counter(_machine_line(run["machine"]) for run in runs if "machine" in run)
     for described, count in sorted(machines.items()):
-        m = json.loads(described)
-        lines.append(
-            f"- Machine ({count} {'run' if count == 1 else 'runs'}): {m['platform']}"
-            + (f", {m['cpu_model']}" if m.get("cpu_model") else "")
-            + f", {m['cpus']} CPUs, Python {m['python']}, "
-            f"torch {m['torch']}, Stable-Baselines3 {m['stable_baselines3']}, Gymnasium {m['gymnasium']}"
-            + {True: ", native bfloat16", False: ", no native bfloat16 (mixed_precision hidden layers in float32)"}.get(
-                m.get("native_bfloat16"), ""
-            )
-            + "."
-        )
+        lines.append(f"- Machine ({count} {'run' if count == 1 else 'runs'}): {described}.")
     return [*lines, ""]
 
 
