@@ -768,3 +768,13 @@ def test_the_setup_lists_a_machine_once_however_its_records_differ_in_what_it_le
     assert len(machines) == 2 and machines[0].startswith("- Machine (2 runs): Linux, AMD EPYC, 2 CPUs")
     assert "- Machine (1 run): Linux, AMD EPYC, 4 CPUs" in machines[1]
     assert any("last attempt: 0.05 h in all (median 60 s per run" in line for line in lines)
+
+
+def test_a_budget_per_number_of_drones_reaches_each_run_and_must_name_every_fleet():
+    from sb3_multicritic.experiments.grid import describe_budget
+
+    specs = grid("quad_envs/MultiQuadNav-v0", [2, 3], ["multi"], 1, {2: 256, 3: 512}, hyperparams=HYPERPARAMS)
+    assert {spec.n_drones: spec.timesteps for spec in specs} == {2: 256, 3: 512}
+    assert describe_budget({3: 512, 2: 256}) == "256 at n = 2, 512 at n = 3" and describe_budget(6_000_000) == "6,000,000"
+    with pytest.raises(ValueError, match=r"none for n = \[3\]"):
+        grid("quad_envs/MultiQuadNav-v0", [2, 3], ["multi"], 1, {2: 256}, hyperparams=HYPERPARAMS)

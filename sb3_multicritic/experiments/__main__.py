@@ -22,7 +22,7 @@ from rich.console import Console
 from rich.table import Table
 
 from sb3_multicritic.common.type_aliases import CRITIC_MODES
-from sb3_multicritic.experiments.grid import PROFILES, grid, run_grid
+from sb3_multicritic.experiments.grid import PROFILES, describe_budget, grid, run_grid
 from sb3_multicritic.experiments.report import thin_logs, write_report
 from sb3_multicritic.experiments.tuning import PICK, TUNING, pick, study_name, study_report
 from sb3_multicritic.experiments.tuning import tune as tune_study
@@ -159,7 +159,8 @@ def main(argv: list[str] | None = None) -> None:
     specs = grid(**settings, from_scratch=args.from_scratch, overrides=hyperparams)
     overrides += [f"{key}={value!r}" for key, value in hyperparams.items()]
     origin = f"{args.profile} profile" + (f", overriding {', '.join(overrides)}" if overrides else "")
-    console.print(f"{len(specs)} runs of {settings['timesteps']:,} steps ({origin}) in {args.root}, {args.backend} backend")
+    budget = describe_budget(settings["timesteps"])
+    console.print(f"{len(specs)} runs of {budget} steps ({origin}) in {args.root}, {args.backend} backend")
     try:
         results = run_grid(specs, args.root, backend=args.backend, workers=args.workers, ray_address=args.ray_address)
     except KeyboardInterrupt:

@@ -74,6 +74,26 @@ PROFILES: dict[str, dict[str, Any]] = {
 }
 
 
+def budget_per_fleet(timesteps: int | dict[int, int], n_drones: list[int]) -> dict[int, int]:
+    """The budget of each number of drones: ``timesteps`` for all, or its entry for each.
+
+    :raises ValueError: when a budget per fleet misses an n of ``n_drones``
+    """
+    if not isinstance(timesteps, dict):
+        return {n: int(timesteps) for n in n_drones}
+    missing = [n for n in n_drones if n not in timesteps]
+    if missing:
+        raise ValueError(f"a budget per number of drones needs one for every n of the grid: none for n = {missing}")
+    return {n: int(timesteps[n]) for n in n_drones}
+
+
+def describe_budget(timesteps: int | dict[int, int]) -> str:
+    """``6,000,000`` or ``12,000,000 at n = 4, 6,000,000 at n = 7``."""
+    if not isinstance(timesteps, dict):
+        return f"{int(timesteps):,}"
+    return ", ".join(f"{int(steps):,} at n = {n}" for n, steps in sorted(timesteps.items()))
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """One cell of the grid (one seed)."""
@@ -99,7 +119,7 @@ def grid(
     n_drones: list[int],
     critics: list[str],
     seeds: int,
-    timesteps: int,
+    timesteps: int | dict[int, int],
     hyperparams: dict[str, Any] | None = None,
     eval_episodes: int = 10,
     env_kwargs: dict[str, Any] | None = None,
@@ -123,6 +143,7 @@ def grid(
     :raises ValueError: for an override of ``critic`` or ``n_timesteps`` (the grid's ``critics``, ``timesteps``), or
         a ``config`` per critic that misses a critic of the grid
     :param first_seed: the seeds are ``first_seed, ..., first_seed + seeds - 1`` (fresh seeds for re-runs)
+    :param timesteps: the budget per run, or per number of drones (``{n: steps}``, naming every n of the grid)
     """
     axes = sorted(set(overrides or {}) & {"critic", "n_timesteps", "policy"})
     if axes:
@@ -130,6 +151,7 @@ def grid(
             f"the grid sets {', '.join(axes)} itself (critic: its critics; n_timesteps: its timesteps; policy: "
             "MlpPolicy), so an override cannot: use --critics or --timesteps"
         )
+    budgets = budget_per_fleet(timesteps, n_drones)
     configs = config if isinstance(config, dict) else {critic: config for critic in critics}
     missing = [critic for critic in critics if critic not in configs]
     if missing:
@@ -142,7 +164,7 @@ def grid(
         kwargs = zoo_env_kwargs(env_id, configs[critic], overrides) if env_kwargs is None else env_kwargs
         recipes[critic] = (recipe, kwargs)
     return [
-        RunSpec(env_id, n, critic, seed, int(timesteps), recipes[critic][0], eval_episodes, recipes[critic][1])
+        RunSpec(env_id, n, critic, seed, budgets[n], recipes[critic][0], eval_episodes, recipes[critic][1])
         for seed in range(first_seed, first_seed + seeds)
         for n in n_drones
         for critic in critics

@@ -480,14 +480,17 @@ def completeness_lines(runs: list[dict[str, Any]], profile: str) -> list[str]:
     (n, critic) cell the seeds complete at the profile's budget and the missing ones, and the precisions and
     ``normalize_value`` settings the complete runs recorded ("not recorded" for a run from before the record).
     """
-    from sb3_multicritic.experiments.grid import PROFILES
+    from sb3_multicritic.experiments.grid import PROFILES, budget_per_fleet, describe_budget
 
     settings = PROFILES[profile]
     seeds = list(range(settings["seeds"]))
+    budgets = budget_per_fleet(settings["timesteps"], settings["n_drones"])
     done = {
         (run["n_drones"], run["critic"], run["seed"]): run
         for run in runs
-        if run["env_id"] == settings["env_id"] and run.get("num_timesteps", run["timesteps"]) >= settings["timesteps"]
+        if run["env_id"] == settings["env_id"]
+        and run["n_drones"] in budgets
+        and run.get("num_timesteps", run["timesteps"]) >= budgets[run["n_drones"]]
     }
     rows, total = [], 0
     for n in settings["n_drones"]:
@@ -509,8 +512,9 @@ def completeness_lines(runs: list[dict[str, Any]], profile: str) -> list[str]:
     return [
         f"## Completeness against the `{profile}` profile",
         "",
-        f"{total} of {expected} runs complete at {settings['timesteps']:,} steps (seeds {seeds[0]}-{seeds[-1]} per "
-        "cell), with the precision and value normalization each complete run recorded (runs: their count).",
+        f"{total} of {expected} runs complete at {describe_budget(settings['timesteps'])} steps (seeds "
+        f"{seeds[0]}-{seeds[-1]} per cell), with the precision and value normalization each complete run recorded "
+        "(runs: their count).",
         "",
         "| n | critic | complete | missing seeds | precision | normalize_value |",
         "| ---: | --- | ---: | --- | --- | --- |",
