@@ -51,13 +51,14 @@ PROFILES: dict[str, dict[str, Any]] = {
     "paper": dict(_FROM_SCRATCH, n_drones=_PAPER_FLEETS, seeds=8, timesteps=150_000 * 240, eval_episodes=100),
     # the fair comparison: every arm on its own tuned entry (zoo_configs/fair_<critic>.yml, written by tune-pick)
     "fair": dict(_FAIR, n_drones=[4, 7, 14], seeds=8, timesteps=6_000_000, eval_episodes=100),
-    # the paper's own actor, one MLP from the joint state to the joint action, on the tuned entries
+    # the paper's own actor, one MLP from the joint state to the joint action, on the tuned entries; it learns far
+    # more slowly (docs/results/fair/joint_actor_pilot), so n = 4 gets what the item's ~30 core-hours allow
     "fair-joint-actor": dict(
         _FAIR,
         critics=PAPER_CRITICS,
         n_drones=[4, 7],
         seeds=5,
-        timesteps=20_000_000,
+        timesteps={4: 20_000_000, 7: 6_000_000},
         eval_episodes=100,
         overrides=dict(policy_kwargs="dict(shared_actor=False, net_arch=dict(pi=[128, 128], vf=[128, 128]))"),
     ),
