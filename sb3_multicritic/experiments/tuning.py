@@ -151,11 +151,8 @@ def repeated_trials(storage: str | Path, name: str) -> int:
         study = optuna.load_study(study_name=name, storage=journal(storage))
     except KeyError:
         return 0
-    seen: list[dict] = []
-    for trial in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)):
-        if trial.params not in seen:
-            seen.append(trial.params)
-    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED))) - len(seen)
+    finished = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED))
+    return len(finished) - len({repr(sorted(trial.params.items())) for trial in finished})
 
 
 def optimize_arguments(
