@@ -35,7 +35,8 @@ from sb3_multicritic.zoo.entry import training_setup, zoo_env_kwargs, zoo_hyperp
 #: (8 seeds of 150K episodes, at most 240 steps each: 36M steps per run), for a cluster; ``dynamic`` trains
 #: ``zoo_configs/mcppo_dynamic.yml`` (drones join, leave and come back) with all four critics. ``fair`` and
 #: ``fair-joint-actor`` train each critic on its own tuned entry (``zoo_configs/fair_<critic>.yml``, from
-#: ``tune-pick``); a profile's ``overrides`` replace keys of the entries, as ``--hyperparams`` does.
+#: ``tune-pick``); ``shared-critic`` sets the parameter-shared critic beside multi and single at n = 7 and 14 on the
+#: from-scratch entry; a profile's ``overrides`` replace keys of the entries, as ``--hyperparams`` does.
 #: The paper's three critics; ``--critics shared`` adds the parameter-shared one.
 PAPER_CRITICS = ["single", "hybrid", "multi"]
 _FROM_SCRATCH = dict(env_id="quad_envs/MultiQuadNav-v0", critics=PAPER_CRITICS, config="mcppo_from_scratch")
@@ -61,6 +62,15 @@ PROFILES: dict[str, dict[str, Any]] = {
         timesteps={4: 20_000_000, 7: 6_000_000},
         eval_episodes=100,
         overrides=dict(policy_kwargs="dict(shared_actor=False, net_arch=dict(pi=[128, 128], vf=[128, 128]))"),
+    ),
+    # the parameter-shared critic against multi and single on the from-scratch entry, before the tuned fair grid
+    "shared-critic": dict(
+        _FROM_SCRATCH,
+        critics=["single", "multi", "shared"],
+        n_drones=[7, 14],
+        seeds=3,
+        timesteps=6_000_000,
+        eval_episodes=100,
     ),
     # fleets that change during the episode (zoo_configs/mcppo_dynamic.yml), every critic on that one recipe
     "dynamic": dict(
