@@ -1,5 +1,6 @@
 """The rl_zoo3 launcher and the shipped zoo_configs."""
 
+import csv
 from pathlib import Path
 
 import pytest
@@ -54,6 +55,8 @@ def test_every_config_entry_builds_and_trains(tmp_path, config, algo, env_id):
     )
     zips = list(tmp_path.glob(f"{algo}/*/*.zip"))
     assert len(zips) == 1
+    (curve,) = tmp_path.glob(f"{algo}/*/progress.csv")  # the SB3 logger's curve beside the model
+    assert int(list(csv.DictReader(curve.open()))[-1]["time/total_timesteps"]) >= 256
 
 
 def test_shipped_configs_cover_every_env_id():

@@ -8,12 +8,13 @@ of an entry with ``vectorization_mode: vector_entry_point`` is the id's batched 
 the keys ``info_keys``, default all); evaluation envs stay rl_zoo3's (the Bullet env for the quadcopter ids, the
 reference physics). ``--trained-agent`` (``-i``) continues a model on a fleet of another size (``--env-kwargs
 n_drones:N``, or the entry's): :func:`~sb3_multicritic.resize_fleet` carries its shared actor and shared critic over
-(a fleet-size curriculum)."""
+(a fleet-size curriculum). The training curve is written as ``progress.csv`` beside the model."""
 
 from typing import Any
 
 from rl_zoo3 import exp_manager
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_multicritic.common.evaluation import evaluation_env_kwargs
@@ -69,6 +70,13 @@ class ExperimentManager(exp_manager.ExperimentManager):
         if self.vec_env_wrapper is not None:
             env = self.vec_env_wrapper(env)
         return self._maybe_normalize(env, eval_env)
+
+    def learn(self, model: BaseAlgorithm) -> None:
+        """rl_zoo3's, with the training curve written as the SB3 logger's ``progress.csv`` in the run's folder when
+        no ``--tensorboard-log`` is given (rl_zoo3 alone keeps it only on the standard output)."""
+        if self.tensorboard_log is None:
+            model.set_logger(configure(self.save_path, ["stdout", "csv"] if self.verbose >= 1 else ["csv"]))
+        super().learn(model)
 
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv) -> BaseAlgorithm:
         """rl_zoo3's, unless the trained agent is a ``mcppo`` model of another number of agents than ``env``: then
