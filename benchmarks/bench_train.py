@@ -14,14 +14,15 @@ core's sgemm rate measured in the same run.
 ``--arch`` sets ``net_arch`` (pi and vf) and ``--shared-actor`` the parameter-shared actor of
 :class:`~sb3_multicritic.common.policies.MultiCriticPolicy` (SB3's PPO has neither, so it is left out then).
 ``--mixed-precision`` adds each critic mode again with the policy's ``mixed_precision`` (hidden layers in
-bfloat16), side by side with its float32 run, and their ratio.
+bfloat16), ``--fast-tanh`` with its ``fast_tanh`` (the hidden layers' rational ``tanh``), each side by side with the
+plain run, and their ratio.
 The peak memory is the process's resident high-water mark over one run (reset before it: Linux ``clear_refs``),
 env and model included. ``--algos`` runs a subset. Writes ``benchmarks/results/bench_train_<env>.json`` (or
 ``--output``).
 
     python benchmarks/bench_train.py [--env toy|quad|batched] [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384]
         [--n-envs 8] [--n-steps 2048] [--batch-size 64] [--n-epochs 10] [--arch 64 64] [--shared-actor] [--logging]
-        [--mixed-precision] [--algos single multi shared]
+        [--mixed-precision] [--fast-tanh] [--algos single multi shared]
         [--info-keys is_success]
 """
 
@@ -53,8 +54,11 @@ ALGOS = {
     "multi": (MultiCriticPPO, dict(critic="multi")),
     "shared": (MultiCriticPPO, dict(critic="shared")),
 }
-#: With --mixed-precision: each critic mode again with the bfloat16 hidden layers, as "<critic> bf16".
-MIXED = " bf16"
+#: Each critic mode again with one policy setting, as "<critic><suffix>": the flag, the suffix, the setting.
+VARIANTS = {
+    "mixed_precision": (" bf16", dict(mixed_precision=True)),
+    "fast_tanh": (" fast tanh", dict(fast_tanh=True)),
+}
 #: With --logging: "multi" again with a CSV logger and InfoRatesCallback, to measure what logging costs.
 LOGGED = "multi + CSV log + InfoRatesCallback"
 
@@ -180,6 +184,7 @@ def main() -> None:
         "--algos", nargs="+", choices=list(ALGOS), default=None, help="the configurations to run (default: all)"
     )
     parser.add_argument("--mixed-precision", action="store_true", help="also run each critic mode with mixed_precision=True")
+    parser.add_argument("--fast-tanh", action="store_true", help="also run each critic mode with fast_tanh=True")
     parser.add_argument(
         "--info-keys", nargs="*", default=None, help="with --env batched: the info keys of the per-env dicts (default: all)"
     )
@@ -206,14 +211,16 @@ def main() -> None:
         if policy_kwargs:
             kwargs["policy_kwargs"] = policy_kwargs
     configs = {name: (algo_class, algo_kwargs, False) for name, (algo_class, algo_kwargs) in algos.items()}
-    if args.mixed_precision:
-        for critic in [name for name in ("single", "hybrid", "multi", "shared") if name in configs]:
-            kwargs = dict(configs[critic][1])
-            kwargs["policy_kwargs"] = dict(kwargs.get("policy_kwargs", {}), mixed_precision=True)
-            configs[critic + MIXED] = (MultiCriticPPO, kwargs, False)
+    variants = {}  # variant name: the plain config it is compared with
+    for flag, (suffix, setting) in VARIANTS.items():
+        if getattr(args, flag):
+            for critic in [name for name in ("single", "hybrid", "multi", "shared") if name in configs]:
+                kwargs = dict(configs[critic][1])
+                kwargs["policy_kwargs"] = dict(kwargs.get("policy_kwargs", {}), **setting)
+                configs[critic + suffix] = (MultiCriticPPO, kwargs, False)
+                variants[critic + suffix] = critic
     if args.logging:
         configs[LOGGED] = (MultiCriticPPO, dict(configs["multi"][1]), True)
-    mixed = [name for name in configs if name.endswith(MIXED)]
     reference = next(iter(configs))
     samples: dict[tuple[int, str], list[tuple[float, ...]]] = {(k, name): [] for k in args.agents for name in configs}
     sgemm = []
@@ -242,8 +249,8 @@ def main() -> None:
         table.add_column(f"{name} update GFLOP/s (of sgemm)", justify="right")
     for name in configs:
         table.add_column(f"{name} peak MiB", justify="right")
-    for name in mixed:
-        table.add_column(f"{name} / {name.removesuffix(MIXED)}", justify="right")
+    for name, plain in variants.items():
+        table.add_column(f"{name} / {plain}", justify="right")
     if args.logging:
         table.add_column("logged / multi", justify="right")
     rows = []
@@ -271,8 +278,8 @@ def main() -> None:
             *(f"{gflops[name]:.1f} ({gflops[name] / np.median(sgemm):.0%})" for name in configs),
             *(f"{peaks[name]:,.0f}" for name in configs),
         ]
-        row["mixed_precision_ratios"] = {name: medians[name] / medians[name.removesuffix(MIXED)] for name in mixed}
-        cells.extend(f"{ratio:.2f}x" for ratio in row["mixed_precision_ratios"].values())
+        row["variant_ratios"] = {name: medians[name] / medians[plain] for name, plain in variants.items()}
+        cells.extend(f"{ratio:.2f}x" for ratio in row["variant_ratios"].values())
         if args.logging:
             row["logging_ratio"] = medians[LOGGED] / medians["multi"]
             cells.append(f"{row['logging_ratio']:.2f}x")

@@ -681,6 +681,7 @@ def test_the_fair_profiles_take_each_critic_s_tuned_entry_and_the_joint_actor_ov
     assert {(spec.n_drones, spec.timesteps) for spec in joint} == {(4, 20_000_000), (7, 6_000_000)}
     assert all(spec.hyperparams["policy_kwargs"]["shared_actor"] is False for spec in joint), joint[0].hyperparams
     assert all(spec.hyperparams["policy_kwargs"]["shared_actor"] is True for spec in fair)
+    assert all(spec.hyperparams["policy_kwargs"]["fast_tanh"] is True for spec in [*fair, *joint])
     assert {spec.critic: spec.hyperparams["learning_rate"] for spec in joint} == dict(single=1e-4, hybrid=2e-4, multi=3e-4)
 
 

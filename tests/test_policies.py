@@ -11,10 +11,10 @@ from torch import nn
 
 from sb3_multicritic import MultiAgentGoalEnv, MultiCriticPPO
 from sb3_multicritic.common import policies
+from sb3_multicritic.common.activations import Bfloat16Tanh
 from sb3_multicritic.common.distributions import AgentwiseStateDependentNoiseDistribution, log_prob_per_dim, n_action_dims
 from sb3_multicritic.common.policies import (
     AgentwiseMLP,
-    Bfloat16Tanh,
     CriticList,
     EnsembleCritic,
     MultiCriticPolicy,

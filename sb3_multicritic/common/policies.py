@@ -21,6 +21,7 @@ from stable_baselines3.common.torch_layers import (
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
+from sb3_multicritic.common.activations import hidden_activation
 from sb3_multicritic.common.distributions import (
     AgentwiseStateDependentNoiseDistribution,
 )
@@ -68,63 +69,6 @@ def hidden_autocast(device: th.device, enabled: bool) -> th.autocast:
         _warn_float32_fallback(device.type)
         enabled = False
     return th.autocast(device_type=device.type, dtype=th.bfloat16, enabled=enabled)
-
-
-#: Elements per piece of :func:`tanh_via_float32`: its float32 buffer (256 KiB) stays in the core's L2 cache.
-_TANH_PIECE = 1 << 16
-
-
-def tanh_via_float32(inputs: th.Tensor) -> th.Tensor:
-    """
-    ``tanh`` of a bfloat16 tensor computed in float32 and rounded back, piece by piece: the same values as
-    ``torch.tanh`` (which rounds its float32 result too), in about half its time on CPU (PyTorch's vectorized
-    ``tanh`` covers float32 only).
-
-    :param inputs: a bfloat16 tensor
-    :return: ``torch.tanh(inputs)``, bfloat16, contiguous
-    """
-    flat = inputs.contiguous().view(-1)
-    output = th.empty_like(flat)
-    buffer = th.empty(min(_TANH_PIECE, flat.numel()), dtype=th.float32, device=flat.device)
-    for start in range(0, flat.numel(), _TANH_PIECE):
-        stop = min(start + _TANH_PIECE, flat.numel())
-        piece = buffer[: stop - start]
-        piece.copy_(flat[start:stop]).tanh_()
-        output[start:stop].copy_(piece)
-    return output.view(inputs.shape)
-
-
-class _Bfloat16TanhFunction(th.autograd.Function):
-    """``tanh`` through :func:`tanh_via_float32`, differentiated like ``torch.tanh`` (from its output)."""
-
-    @staticmethod
-    def forward(ctx: Any, inputs: th.Tensor) -> th.Tensor:
-        output = tanh_via_float32(inputs)
-        ctx.save_for_backward(output)
-        return output
-
-    @staticmethod
-    def backward(ctx: Any, grad_output: th.Tensor) -> th.Tensor:
-        (output,) = ctx.saved_tensors
-        return th.ops.aten.tanh_backward(grad_output, output)
-
-
-class Bfloat16Tanh(nn.Tanh):
-    """``nn.Tanh`` for the hidden layers of a ``mixed_precision`` policy: bfloat16 inputs go through
-    :func:`tanh_via_float32` (same values and gradients as ``torch.tanh``), others through ``torch.tanh``."""
-
-    def forward(self, inputs: th.Tensor) -> th.Tensor:
-        if inputs.dtype != th.bfloat16 or inputs.device.type != "cpu":
-            return super().forward(inputs)
-        if th.is_grad_enabled() and inputs.requires_grad:
-            return _Bfloat16TanhFunction.apply(inputs)
-        return tanh_via_float32(inputs)  # the rollout: no graph to record
-
-
-def hidden_activation(activation_fn: type[nn.Module], mixed_precision: bool) -> type[nn.Module]:
-    """The activation class the hidden layers use: :class:`Bfloat16Tanh` for ``nn.Tanh`` in mixed precision,
-    ``activation_fn`` otherwise."""
-    return Bfloat16Tanh if mixed_precision and activation_fn is nn.Tanh else activation_fn
 
 
 class MixedPrecisionMlpExtractor(MlpExtractor):
@@ -512,6 +456,10 @@ class MultiCriticPolicy(ActorCriticPolicy):
         bfloat16 products (:func:`native_bfloat16`; e.g. an AVX2-only CPU, where they would be about 20x slower)
         the hidden layers run in float32 and a warning says so; the setting is kept (saved with the model, it
         takes effect again on a machine that has them). False (default): float32, as SB3.
+    :param fast_tanh: the hidden layers' ``nn.Tanh`` as :class:`~sb3_multicritic.common.activations.FastTanh` (a
+        rational approximation within 5 ulp of ``tanh``, differentiated as ``torch.tanh`` is): about 1.2x the
+        training steps/s on CPU, where ``torch.tanh`` takes a fifth of an update (``benchmarks/bench_train.py
+        --fast-tanh``). False (default): ``torch.tanh``, so that ``critic="single"`` stays SB3's PPO bit for bit.
     :param normalize_value: the value networks predict normalized values (a :class:`ValueNormalizer` per value output,
         ``value_normalizer``, whose statistics :class:`~sb3_multicritic.MultiCriticPPO` updates); the policy's values
         (``forward``, ``predict_values``, ``evaluate_actions``) stay in the reward's units. False (default): SB3's.
@@ -533,6 +481,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         neighbor_encoder: dict[str, Any] | None = None,
         critic_pooling: str | None = None,
         mixed_precision: bool = False,
+        fast_tanh: bool = False,
         normalize_value: bool = False,
         **kwargs: Any,
     ):
@@ -563,6 +512,8 @@ class MultiCriticPolicy(ActorCriticPolicy):
             raise ValueError(f"Unknown critic_pooling {critic_pooling!r}: expected None or one of {CRITIC_POOLINGS}")
         self.critic_pooling = critic_pooling
         self.mixed_precision = bool(mixed_precision)
+        self.fast_tanh = bool(fast_tanh)
+        self.hidden_activation_fn = hidden_activation(activation_fn, self.mixed_precision, self.fast_tanh)
         self.normalize_value = bool(normalize_value)
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, *args, **kwargs)
 
@@ -581,6 +532,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
             neighbor_encoder=self.neighbor_encoder,
             critic_pooling=self.critic_pooling,
             mixed_precision=self.mixed_precision,
+            fast_tanh=self.fast_tanh,
             normalize_value=self.normalize_value,
         )
         return data
@@ -597,7 +549,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         # A shared actor replaces the extractor's policy network below; the extractor then passes the features on.
         actor_arch = [] if self.shared_actor else pi_arch
         extractor_class = MixedPrecisionMlpExtractor if self.mixed_precision else MlpExtractor
-        activation_fn = hidden_activation(self.activation_fn, self.mixed_precision)
+        activation_fn = self.hidden_activation_fn
         self.mlp_extractor = extractor_class(
             self.features_dim,
             net_arch=dict(pi=list(actor_arch), vf=list(vf_arch)),
@@ -659,7 +611,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
     def _build_value_net(self) -> None:
         latent_dim_vf = self.mlp_extractor.latent_dim_vf
         if self.critic == "shared":
-            body = self._slot_network(list(self.critic_net_arch), hidden_activation(self.activation_fn, self.mixed_precision))
+            body = self._slot_network(list(self.critic_net_arch), self.hidden_activation_fn)
             self.value_net = SharedCritic(body, self.mixed_precision, self.critic_pooling)
             if self.ortho_init:
                 body.apply(partial(self.init_weights, gain=np.sqrt(2)))
@@ -669,14 +621,14 @@ class MultiCriticPolicy(ActorCriticPolicy):
             if self.ortho_init:
                 self.value_net.apply(lambda module: self.init_weights(module, gain=1))
         elif isinstance(self.critic_net_arch[0], list):
-            self.value_net = CriticList(latent_dim_vf, self.critic_net_arch, self.activation_fn, self.mixed_precision)
+            self.value_net = CriticList(latent_dim_vf, self.critic_net_arch, self.hidden_activation_fn, self.mixed_precision)
             if self.ortho_init:
                 for critic in self.value_net.critics:
                     critic[:-1].apply(lambda module: self.init_weights(module, gain=np.sqrt(2)))
                     critic[-1].apply(lambda module: self.init_weights(module, gain=1))
         else:
             self.value_net = EnsembleCritic(
-                self.n_critics, latent_dim_vf, self.critic_net_arch, self.activation_fn, self.mixed_precision
+                self.n_critics, latent_dim_vf, self.critic_net_arch, self.hidden_activation_fn, self.mixed_precision
             )
             if self.ortho_init:
                 self.value_net.reset_parameters(hidden_gain=np.sqrt(2), output_gain=1.0)

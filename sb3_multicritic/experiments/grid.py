@@ -46,12 +46,22 @@ _FAIR = dict(
     critics=[*PAPER_CRITICS, "shared"],
     config={critic: f"fair_{critic}" for critic in (*PAPER_CRITICS, "shared")},
 )
+#: The fair grid's networks: the tuned entries' (the from-scratch entry's) with the hidden layers' rational tanh
+#: (``fast_tanh``: within 5 ulp of torch.tanh, no hyperparameter changed; 1.1-1.4x the training steps/s).
+_FAIR_NETWORKS = "dict(shared_actor={shared}, net_arch=dict(pi=[128, 128], vf=[128, 128]), fast_tanh=True)"
 PROFILES: dict[str, dict[str, Any]] = {
     "quick": dict(_FROM_SCRATCH, n_drones=[2, 4, 6], seeds=5, timesteps=500_000, eval_episodes=20),
     "local": dict(_FROM_SCRATCH, n_drones=_PAPER_FLEETS, seeds=5, timesteps=6_000_000, eval_episodes=100),
     "paper": dict(_FROM_SCRATCH, n_drones=_PAPER_FLEETS, seeds=8, timesteps=150_000 * 240, eval_episodes=100),
     # the fair comparison: every arm on its own tuned entry (zoo_configs/fair_<critic>.yml, written by tune-pick)
-    "fair": dict(_FAIR, n_drones=[4, 7, 14], seeds=8, timesteps=6_000_000, eval_episodes=100),
+    "fair": dict(
+        _FAIR,
+        n_drones=[4, 7, 14],
+        seeds=8,
+        timesteps=6_000_000,
+        eval_episodes=100,
+        overrides=dict(policy_kwargs=_FAIR_NETWORKS.format(shared=True)),
+    ),
     # the paper's own actor, one MLP from the joint state to the joint action, on the tuned entries; it learns far
     # more slowly (docs/results/fair/joint_actor_pilot), so n = 4 gets what the item's ~30 core-hours allow
     "fair-joint-actor": dict(
@@ -61,7 +71,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         seeds=5,
         timesteps={4: 20_000_000, 7: 6_000_000},
         eval_episodes=100,
-        overrides=dict(policy_kwargs="dict(shared_actor=False, net_arch=dict(pi=[128, 128], vf=[128, 128]))"),
+        overrides=dict(policy_kwargs=_FAIR_NETWORKS.format(shared=False)),
     ),
     # the parameter-shared critic against multi and single on the from-scratch entry, before the tuned fair grid
     "shared-critic": dict(
