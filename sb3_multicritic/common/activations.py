@@ -111,6 +111,10 @@ def rational_tanh(inputs: th.Tensor) -> th.Tensor:
     return output.view(inputs.shape)
 
 
+def _rational_tanh_bfloat16(inputs: th.Tensor) -> th.Tensor:
+    return rational_tanh(inputs.float()).to(th.bfloat16)
+
+
 class FastTanh(nn.Tanh):
     """``nn.Tanh`` for the hidden layers of a ``fast_tanh`` policy: float32 CPU tensors go through
     :func:`rational_tanh`, differentiated as ``torch.tanh`` is (``1 - tanh(x)**2`` of the output); bfloat16 CPU
@@ -123,10 +127,6 @@ class FastTanh(nn.Tanh):
         if th.is_grad_enabled() and inputs.requires_grad:
             return _TanhFromOutput.apply(inputs, forward_fn)
         return forward_fn(inputs)  # the rollout: no graph to record
-
-
-def _rational_tanh_bfloat16(inputs: th.Tensor) -> th.Tensor:
-    return rational_tanh(inputs.float()).to(th.bfloat16)
 
 
 def hidden_activation(activation_fn: type[nn.Module], mixed_precision: bool, fast_tanh: bool = False) -> type[nn.Module]:
