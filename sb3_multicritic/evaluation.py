@@ -2,13 +2,16 @@
 quadcopter fleets, the share of drones at their targets, of episodes with a collision, and how close two drones came.
 
     python -m sb3_multicritic.evaluation runs/mcppo_nav4/model.zip --env quad_envs/MultiQuadNav-v0 --episodes 50
-    python -m sb3_multicritic.evaluation logs/mcppo/quad_envs-MultiQuadNav-v0_1/quad_envs-MultiQuadNav-v0.zip
+    python -m sb3_multicritic.evaluation logs/mcppo/quad_envs-MultiQuadNav-v0_1/quad_envs-MultiQuadNav-v0.zip \
+        --json evaluation.json
 
 The env id and arguments default to those saved in the zip's folder (a grid run or an rl_zoo3 log; ``--env-kwargs``
 override them, e.g. ``collision_mode:end``), and VecNormalize statistics saved with the zip normalize the
 observations. The loop is :func:`sb3_multicritic.common.evaluation.evaluate`; with ``--batched`` it is
 :func:`~sb3_multicritic.common.evaluation.evaluate_vector` on the env's batched version (quad_envs' fleets), one
 env per episode: the same episodes as without it, to within the simulators' agreement, in a fraction of the time.
+``--json`` also writes the metrics (per-episode returns included) with the env, its arguments, the seed and the
+model they came from, atomically.
 """
 
 import argparse
@@ -16,6 +19,7 @@ from pathlib import Path
 
 import gymnasium as gym
 
+from sb3_multicritic.common.checkpoints import write_json_atomically
 from sb3_multicritic.common.evaluation import evaluate, evaluate_vector
 from sb3_multicritic.common.vec_env import make_batched_env, make_env
 from sb3_multicritic.tools.cli import add_debug_flag, parse_key_values, run_command
@@ -43,6 +47,7 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="play the episodes at once on the env's batched version (quad_envs' fleets: the same episodes, faster)",
     )
+    parser.add_argument("--json", type=Path, help="also write the metrics to this JSON file")
     add_debug_flag(parser)
     args = parser.parse_args(argv)
     if args.episodes < 1:
@@ -75,6 +80,10 @@ def main(argv: list[str] | None = None) -> None:
         table.add_row(key, f"{result[key]:.3f}")
     table.add_row("per_agent_return", " ".join(f"{value:.1f}" for value in result["per_agent_return"]))
     Console().print(table)
+    if args.json is not None:
+        record = dict(model=str(args.model), env_id=env_id, env_kwargs=env_kwargs, episodes=args.episodes)
+        record.update(seed=args.seed, deterministic=True, batched=args.batched)
+        write_json_atomically(args.json, {**record, **{k: v for k, v in result.items() if k != "last_info"}})
 
 
 if __name__ == "__main__":

@@ -1,5 +1,7 @@
 """sb3_multicritic.evaluation: the metrics of a trained model, and its command."""
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -40,9 +42,15 @@ def test_command_on_a_fleet(tmp_path, capsys):
             "episode_seconds:1.0",
             "--episodes",
             "2",
+            "--json",
+            str(tmp_path / "evaluation.json"),
         ]
     )
     output = capsys.readouterr().out
+    written = json.loads((tmp_path / "evaluation.json").read_text())
+    assert written["env_id"] == "quad_envs/MultiQuadNav-v0" and written["episodes"] == 2
+    assert written["env_kwargs"]["n_drones"] == 2 and written["env_kwargs"]["collision_mode"] == "end"
+    assert len(written["episode_returns"]) == 2 and f"{written['at_target_rate']:.3f}" in output
     assert "at_target_rate" in output and "collision_rate" in output
     rows = [line for line in output.splitlines() if "rate" in line or "reward" in line]
     main(
@@ -124,7 +132,6 @@ class _FixedStarts:
 
 
 def test_a_grid_run_folder_gives_the_env_and_its_arguments(tmp_path, capsys):
-    import json
 
     import quad_envs  # noqa: F401
     from sb3_multicritic.replay import main as replay_main
@@ -146,7 +153,6 @@ def test_a_grid_run_folder_gives_the_env_and_its_arguments(tmp_path, capsys):
 def test_a_saved_env_is_evaluated_with_its_training_only_arguments_at_their_task_values(tmp_path):
     """A run trained with removal and head-on episodes is judged as the task is: episodes end at a collision and
     draw their targets as usual, unless the command line says otherwise."""
-    import json
 
     import quad_envs  # noqa: F401
     from sb3_multicritic.tools.run_folders import env_of
