@@ -15,14 +15,16 @@ core's sgemm rate measured in the same run.
 :class:`~sb3_multicritic.common.policies.MultiCriticPolicy` (SB3's PPO has neither, so it is left out then).
 ``--mixed-precision`` adds each critic mode again with the policy's ``mixed_precision`` (hidden layers in
 bfloat16), ``--fast-tanh`` with its ``fast_tanh`` (the hidden layers' rational ``tanh``), each side by side with the
-plain run, and their ratio.
+plain run, and their ratio. ``--slot-chunk-rows N`` adds each mode with per-slot networks (``--shared-actor``, or
+the shared critic) again with ``slot_chunk_rows=N`` (the per-slot networks a block of N rows at a time), compared
+with the same mode without it (with ``--fast-tanh``: both with ``fast_tanh``).
 The peak memory is the process's resident high-water mark over one run (reset before it: Linux ``clear_refs``),
 env and model included. ``--algos`` runs a subset. Writes ``benchmarks/results/bench_train_<env>.json`` (or
 ``--output``).
 
     python benchmarks/bench_train.py [--env toy|quad|batched] [--agents 2 4 8 14] [--repeats 5] [--timesteps 16384]
         [--n-envs 8] [--n-steps 2048] [--batch-size 64] [--n-epochs 10] [--arch 64 64] [--shared-actor] [--logging]
-        [--mixed-precision] [--fast-tanh] [--algos single multi shared]
+        [--mixed-precision] [--fast-tanh] [--slot-chunk-rows 1024] [--algos single multi shared]
         [--info-keys is_success]
 """
 
@@ -185,6 +187,7 @@ def main() -> None:
     )
     parser.add_argument("--mixed-precision", action="store_true", help="also run each critic mode with mixed_precision=True")
     parser.add_argument("--fast-tanh", action="store_true", help="also run each critic mode with fast_tanh=True")
+    parser.add_argument("--slot-chunk-rows", type=int, default=None, help="also run the per-slot modes with slot_chunk_rows=N")
     parser.add_argument(
         "--info-keys", nargs="*", default=None, help="with --env batched: the info keys of the per-env dicts (default: all)"
     )
@@ -219,6 +222,15 @@ def main() -> None:
                 kwargs["policy_kwargs"] = dict(kwargs.get("policy_kwargs", {}), **setting)
                 configs[critic + suffix] = (MultiCriticPPO, kwargs, False)
                 variants[critic + suffix] = critic
+    if args.slot_chunk_rows is not None:
+        for critic in [name for name in ("single", "hybrid", "multi", "shared") if name in configs]:
+            if not (args.shared_actor or critic == "shared"):
+                continue
+            base = critic + VARIANTS["fast_tanh"][0] if args.fast_tanh else critic
+            kwargs = dict(configs[base][1])
+            kwargs["policy_kwargs"] = dict(kwargs.get("policy_kwargs", {}), slot_chunk_rows=args.slot_chunk_rows)
+            configs[base + " chunked"] = (MultiCriticPPO, kwargs, False)
+            variants[base + " chunked"] = base
     if args.logging:
         configs[LOGGED] = (MultiCriticPPO, dict(configs["multi"][1]), True)
     reference = next(iter(configs))

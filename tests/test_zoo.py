@@ -197,28 +197,51 @@ def test_an_entry_with_vectorization_mode_trains_on_the_batched_env(tmp_path, mo
     assert len(list(tmp_path.glob("mcppo/*/*.zip"))) == 1
 
 
-def test_a_trained_agent_continues_on_a_fleet_of_another_size(tmp_path):
-    """``-i`` with a model of 2 agents and ``--env-kwargs n_agents:3``: the launcher resizes it (resize_fleet), so
-    the shared actor and the shared critic go on (a learning rate of 0 keeps them as they were)."""
+def _train_a_shared_fleet_entry(tmp_path, n_timesteps: int, folder: str) -> list[str]:
+    """Train a 2-agent shared-critic entry of the toy env into ``tmp_path / folder``; return the command's start."""
     env_id = "sb3_multicritic/MultiAgentGoal-v0"
     config = tmp_path / "fleet.yml"
     config.write_text(
-        f"{env_id}:\n  n_envs: 2\n  n_timesteps: 256\n  policy: MlpPolicy\n  n_steps: 64\n  batch_size: 64\n"
+        f"{env_id}:\n  n_envs: 2\n  n_timesteps: {n_timesteps}\n  policy: MlpPolicy\n  n_steps: 64\n  batch_size: 64\n"
         '  critic: shared\n  policy_kwargs: "dict(shared_actor=True, net_arch=dict(pi=[16], vf=[16]))"\n'
         "  env_kwargs:\n    n_agents: 2\n"
     )
     common = ["train", "--algo", "mcppo", "--env", env_id, "--conf-file", str(config), "--eval-freq", "-1", "--seed", "0"]
-    main([*common, "-f", str(tmp_path / "small")])
+    main([*common, "-f", str(tmp_path / folder)])
+    return common
+
+
+def test_a_trained_agent_continues_on_a_fleet_of_another_size(tmp_path):
+    """``-i`` with a model of 2 agents and ``--env-kwargs n_agents:3``: the launcher resizes it (resize_fleet), so
+    the shared actor and the shared critic go on (a learning rate of 0 keeps them as they were)."""
+    common = _train_a_shared_fleet_entry(tmp_path, 256, "small")
     (small_zip,) = (tmp_path / "small").glob("mcppo/*/*.zip")
+    faster = "policy_kwargs:dict(shared_actor=True, net_arch=dict(pi=[16], vf=[16]), fast_tanh=True, slot_chunk_rows=64)"
     main(
         [*common, "-f", str(tmp_path / "large"), "-i", str(small_zip), "--env-kwargs", "n_agents:3"]
-        + ["-params", "learning_rate:0.0"]
+        + ["-params", "learning_rate:0.0", faster]
     )
     (large_zip,) = (tmp_path / "large").glob("mcppo/*/*.zip")
     small, large = MultiCriticPPO.load(small_zip), MultiCriticPPO.load(large_zip)
     assert small.n_critics == 2 and large.n_critics == 3 and large.critic == "shared" and large.num_timesteps >= 256
+    assert not small.policy.fast_tanh and large.policy.fast_tanh and large.policy.slot_chunk_rows == 64  # the entry's
     before, after = small.policy.state_dict(), large.policy.state_dict()
     carried = [key for key in before if key != "log_std" and before[key].shape == after[key].shape]
     assert any("value" in key for key in carried) and any("action" in key for key in carried)
     for key in carried:
         assert th.equal(before[key], after[key]), key
+
+
+def test_a_trained_agent_takes_the_entrys_computation_settings_and_keeps_its_architecture(tmp_path):
+    """``-i`` on a fleet of the same size: the entry's ``fast_tanh`` and ``slot_chunk_rows`` are taken, its other
+    ``policy_kwargs`` (here a wider network) are not, as rl_zoo3 keeps a trained agent's policy."""
+    common = _train_a_shared_fleet_entry(tmp_path, 128, "first")
+    (first_zip,) = (tmp_path / "first").glob("mcppo/*/*.zip")
+    changed = "policy_kwargs:dict(shared_actor=True, net_arch=dict(pi=[32], vf=[32]), fast_tanh=True, slot_chunk_rows=32)"
+    main([*common, "-f", str(tmp_path / "again"), "-i", str(first_zip), "-params", "learning_rate:0.0", changed])
+    (again_zip,) = (tmp_path / "again").glob("mcppo/*/*.zip")
+    first, again = MultiCriticPPO.load(first_zip), MultiCriticPPO.load(again_zip)
+    assert again.policy.fast_tanh and again.policy.slot_chunk_rows == 32 and again.num_timesteps >= 128
+    assert again.policy.net_arch == first.policy.net_arch == dict(pi=[16], vf=[16])
+    for key, value in first.policy.state_dict().items():
+        assert th.equal(value, again.policy.state_dict()[key]), key

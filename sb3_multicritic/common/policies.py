@@ -22,6 +22,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 
 from sb3_multicritic.common.activations import hidden_activation
+from sb3_multicritic.common.chunked_mlp import chunked_mlp, mlp_layers
 from sb3_multicritic.common.distributions import (
     AgentwiseStateDependentNoiseDistribution,
 )
@@ -228,20 +229,38 @@ class AgentwiseMLP(nn.Module):
     :param net_arch: hidden layer sizes (each followed by ``activation_fn``)
     :param activation_fn: activation between layers
     :param out_dim: size of a final linear layer per agent (0: none, the last hidden layer is the output)
+    :param chunk_rows: evaluate and differentiate the network this many rows (agent slots) at a time
+        (:func:`~sb3_multicritic.common.chunked_mlp.chunked_mlp`); None: at once, as ``nn.Sequential`` does
     """
 
     def __init__(
-        self, n_agents: int, slot_dim: int, net_arch: Sequence[int], activation_fn: type[nn.Module], out_dim: int = 0
+        self,
+        n_agents: int,
+        slot_dim: int,
+        net_arch: Sequence[int],
+        activation_fn: type[nn.Module],
+        out_dim: int = 0,
+        chunk_rows: int | None = None,
     ):
         super().__init__()
         self.n_agents, self.slot_dim = n_agents, slot_dim
         self.net = nn.Sequential(*create_mlp(slot_dim, out_dim, list(net_arch), activation_fn))
         self.out_dim = out_dim or (net_arch[-1] if net_arch else slot_dim)
+        self.chunk_rows = chunk_rows if net_arch else None  # a lone linear layer gains nothing from blocks
+        if self.chunk_rows is not None:
+            mlp_layers(self.net)  # refuses what chunked_mlp cannot differentiate, now rather than in training
 
     def forward(self, inputs: th.Tensor) -> th.Tensor:
         slots = inputs.reshape(*inputs.shape[:-1], self.n_agents, self.slot_dim)
+        if self.chunk_rows is not None and inputs.dtype == th.float32:
+            rows = chunked_mlp(slots.reshape(-1, self.slot_dim), self.net, self.chunk_rows)
+            return rows.reshape(*inputs.shape[:-1], -1)
         return self.net(slots).flatten(start_dim=-2)
 
+
+#: Policy arguments that change how the policy computes, not its parameters: a trained model may take new values
+#: (the zoo launcher's ``-i`` takes the entry's, :func:`~sb3_multicritic.resize_fleet` its ``policy_kwargs``').
+COMPUTATION_KWARGS = ("mixed_precision", "fast_tanh", "slot_chunk_rows")
 
 #: The shared critic's fleet summaries (``critic_pooling``).
 CRITIC_POOLINGS = ("mean", "max")
@@ -416,6 +435,21 @@ def _check_agent_slots(
             raise ValueError(f"{what}: the {name} has {size} values, which do not split into {n_agents} equal agent slots")
 
 
+def _check_slot_chunk_rows(slot_chunk_rows: Any, policy: "MultiCriticPolicy") -> int | None:
+    """``slot_chunk_rows`` as an int (or None), or a ValueError naming why the policy cannot use it."""
+    if slot_chunk_rows is None:
+        return None
+    if isinstance(slot_chunk_rows, bool) or not isinstance(slot_chunk_rows, (int, np.integer)) or slot_chunk_rows < 1:
+        raise ValueError(f"slot_chunk_rows must be a positive integer or None, got {slot_chunk_rows!r}")
+    if not (policy.shared_actor or policy.critic == "shared"):
+        raise ValueError("slot_chunk_rows applies to the per-slot networks: it needs shared_actor=True or critic='shared'")
+    if policy.neighbor_encoder is not None:
+        raise ValueError("slot_chunk_rows evaluates the plain per-slot MLP: it does not combine with neighbor_encoder")
+    if policy.mixed_precision:
+        raise ValueError("slot_chunk_rows runs in float32: it does not combine with mixed_precision")
+    return int(slot_chunk_rows)
+
+
 class MultiCriticPolicy(ActorCriticPolicy):
     """
     Actor-critic policy whose value function has one output per reward component.
@@ -460,6 +494,11 @@ class MultiCriticPolicy(ActorCriticPolicy):
         rational approximation within 5 ulp of ``tanh``, differentiated as ``torch.tanh`` is): about 1.2x the
         training steps/s on CPU, where ``torch.tanh`` takes a fifth of an update (``benchmarks/bench_train.py
         --fast-tanh``). False (default): ``torch.tanh``, so that ``critic="single"`` stays SB3's PPO bit for bit.
+    :param slot_chunk_rows: the per-slot networks (the ``shared_actor``'s body, ``critic="shared"``'s) evaluated and
+        differentiated this many rows (agent slots of the batch) at a time, each block's activations kept in the
+        core's cache (:func:`~sb3_multicritic.common.chunked_mlp.chunked_mlp`; ``benchmarks/bench_train.py
+        --slot-chunk-rows``); float32 only, not with ``neighbor_encoder`` or ``mixed_precision``. The same values to
+        float32 rounding. None (default): at once, as ``nn.Sequential``.
     :param normalize_value: the value networks predict normalized values (a :class:`ValueNormalizer` per value output,
         ``value_normalizer``, whose statistics :class:`~sb3_multicritic.MultiCriticPPO` updates); the policy's values
         (``forward``, ``predict_values``, ``evaluate_actions``) stay in the reward's units. False (default): SB3's.
@@ -482,6 +521,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         critic_pooling: str | None = None,
         mixed_precision: bool = False,
         fast_tanh: bool = False,
+        slot_chunk_rows: int | None = None,
         normalize_value: bool = False,
         **kwargs: Any,
     ):
@@ -514,6 +554,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         self.mixed_precision = bool(mixed_precision)
         self.fast_tanh = bool(fast_tanh)
         self.hidden_activation_fn = hidden_activation(activation_fn, self.mixed_precision, self.fast_tanh)
+        self.slot_chunk_rows = _check_slot_chunk_rows(slot_chunk_rows, self)
         self.normalize_value = bool(normalize_value)
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, *args, **kwargs)
 
@@ -533,6 +574,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
             critic_pooling=self.critic_pooling,
             mixed_precision=self.mixed_precision,
             fast_tanh=self.fast_tanh,
+            slot_chunk_rows=self.slot_chunk_rows,
             normalize_value=self.normalize_value,
         )
         return data
@@ -566,7 +608,7 @@ class MultiCriticPolicy(ActorCriticPolicy):
         :class:`NeighborSetMLP` with ``neighbor_encoder`` (the shared actor's body, and the shared critic's)."""
         slot_dim = self.features_dim // self.n_critics
         if self.neighbor_encoder is None:
-            return AgentwiseMLP(self.n_critics, slot_dim, net_arch, activation_fn)
+            return AgentwiseMLP(self.n_critics, slot_dim, net_arch, activation_fn, chunk_rows=self.slot_chunk_rows)
         encoder = self.neighbor_encoder
         return NeighborSetMLP(
             self.n_critics,

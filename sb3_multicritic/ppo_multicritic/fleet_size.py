@@ -26,7 +26,8 @@ def resize_fleet(model: MultiCriticPPO, env: GymEnv, **overrides: Any) -> MultiC
 
     :param model: a trained model with ``shared_actor=True``
     :param env: the env of the new fleet (its observation and action split into the new number of equal slots)
-    :param overrides: constructor arguments that replace ``model``'s (e.g. ``n_steps``, ``batch_size``)
+    :param overrides: constructor arguments that replace ``model``'s (e.g. ``n_steps``, ``batch_size``);
+        ``policy_kwargs`` update the model's (e.g. ``dict(fast_tanh=True)``)
     :raises ValueError: when ``model``'s actor depends on the number of agents (``shared_actor=False``)
     """
     if not getattr(model.policy, "shared_actor", False):
@@ -36,7 +37,8 @@ def resize_fleet(model: MultiCriticPPO, env: GymEnv, **overrides: Any) -> MultiC
         )
     names = [name for name in inspect.signature(type(model).__init__).parameters if name not in _FROM_THE_ENV]
     arguments = {name: getattr(model, name) for name in names if hasattr(model, name)}
-    arguments["policy_kwargs"] = {k: v for k, v in model.policy_kwargs.items() if k not in _SET_BY_THE_ALGORITHM}
+    policy_kwargs = {k: v for k, v in model.policy_kwargs.items() if k not in _SET_BY_THE_ALGORITHM}
+    arguments["policy_kwargs"] = {**policy_kwargs, **overrides.pop("policy_kwargs", {})}
     arguments["device"] = model.device
     resized = type(model)(type(model.policy), env, **{**arguments, **overrides})
 

@@ -79,18 +79,41 @@ class ExperimentManager(exp_manager.ExperimentManager):
         super().learn(model)
 
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv) -> BaseAlgorithm:
-        """rl_zoo3's, unless the trained agent is a ``mcppo`` model of another number of agents than ``env``: then
-        :func:`~sb3_multicritic.resize_fleet` of it, with the entry's arguments (``policy_kwargs`` and ``policy``
-        kept from the model, as rl_zoo3 keeps them)."""
-        if self.algo == "mcppo":
-            from sb3_multicritic import MultiCriticPPO, resize_fleet
+        """rl_zoo3's (``policy`` and ``policy_kwargs`` kept from the model), but for ``mcppo`` the entry's
+        ``policy_kwargs`` that change how the policy computes, not its parameters (``COMPUTATION_KWARGS``:
+        ``fast_tanh``, ``slot_chunk_rows``, ``mixed_precision``), are taken; and a model of another number of agents
+        than ``env`` becomes :func:`~sb3_multicritic.resize_fleet` of it, with the entry's arguments."""
+        if self.algo != "mcppo":
+            return super()._load_pretrained_agent(hyperparams, env)
+        from sb3_multicritic import MultiCriticPPO, resize_fleet
+        from sb3_multicritic.common.policies import COMPUTATION_KWARGS
 
-            saved = MultiCriticPPO.load(self.trained_agent, device=self.device)
-            if saved.observation_space != env.observation_space:
-                arguments = {key: value for key, value in hyperparams.items() if key not in ("policy", "policy_kwargs")}
-                resized = resize_fleet(
-                    saved, env, seed=self.seed, tensorboard_log=self.tensorboard_log, verbose=self.verbose, **arguments
-                )
-                print(f"Loaded the pretrained agent of {saved.n_critics} agents, resized to {resized.n_critics}")
-                return resized
-        return super()._load_pretrained_agent(hyperparams, env)
+        entry = hyperparams.get("policy_kwargs") or {}
+        computation = {key: value for key, value in entry.items() if key in COMPUTATION_KWARGS}
+        arguments = {key: value for key, value in hyperparams.items() if key not in ("policy", "policy_kwargs")}
+        saved = MultiCriticPPO.load(self.trained_agent, device=self.device)
+        if saved.observation_space != env.observation_space:
+            resized = resize_fleet(
+                saved,
+                env,
+                seed=self.seed,
+                tensorboard_log=self.tensorboard_log,
+                verbose=self.verbose,
+                policy_kwargs=computation,
+                **arguments,
+            )
+            print(f"Loaded the pretrained agent of {saved.n_critics} agents, resized to {resized.n_critics}")
+            return resized
+        if all(saved.policy_kwargs.get(key) == value for key, value in computation.items()):
+            return super()._load_pretrained_agent(hyperparams, env)
+        print(f"Loading pretrained agent, with the entry's {computation}")
+        return MultiCriticPPO.load(
+            self.trained_agent,
+            env=env,
+            seed=self.seed,
+            tensorboard_log=self.tensorboard_log,
+            verbose=self.verbose,
+            device=self.device,
+            custom_objects=dict(policy_kwargs={**saved.policy_kwargs, **computation}),
+            **arguments,
+        )
