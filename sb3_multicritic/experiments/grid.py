@@ -47,8 +47,10 @@ _FAIR = dict(
     config={critic: f"fair_{critic}" for critic in (*PAPER_CRITICS, "shared")},
 )
 #: The fair grid's networks: the tuned entries' (the from-scratch entry's) with the hidden layers' rational tanh
-#: (``fast_tanh``: within 5 ulp of torch.tanh, no hyperparameter changed; 1.1-1.4x the training steps/s).
-_FAIR_NETWORKS = "dict(shared_actor={shared}, net_arch=dict(pi=[128, 128], vf=[128, 128]), fast_tanh=True)"
+#: (``fast_tanh``: within 5 ulp of torch.tanh, no hyperparameter changed; 1.1-1.4x the training steps/s) and, with
+#: the shared actor, its per-slot networks a block of rows at a time (``slot_chunk_rows``: the same values to float32
+#: rounding; 1.1x more at 14 drones).
+_FAIR_NETWORKS = "dict(shared_actor={shared}, net_arch=dict(pi=[128, 128], vf=[128, 128]), fast_tanh=True{chunks})"
 PROFILES: dict[str, dict[str, Any]] = {
     "quick": dict(_FROM_SCRATCH, n_drones=[2, 4, 6], seeds=5, timesteps=500_000, eval_episodes=20),
     "local": dict(_FROM_SCRATCH, n_drones=_PAPER_FLEETS, seeds=5, timesteps=6_000_000, eval_episodes=100),
@@ -60,7 +62,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         seeds=8,
         timesteps=6_000_000,
         eval_episodes=100,
-        overrides=dict(policy_kwargs=_FAIR_NETWORKS.format(shared=True)),
+        overrides=dict(policy_kwargs=_FAIR_NETWORKS.format(shared=True, chunks=", slot_chunk_rows=1024")),
     ),
     # the paper's own actor, one MLP from the joint state to the joint action, on the tuned entries; it learns far
     # more slowly (docs/results/fair/joint_actor_pilot), so n = 4 gets what the item's ~30 core-hours allow
@@ -71,7 +73,7 @@ PROFILES: dict[str, dict[str, Any]] = {
         seeds=5,
         timesteps={4: 20_000_000, 7: 6_000_000},
         eval_episodes=100,
-        overrides=dict(policy_kwargs=_FAIR_NETWORKS.format(shared=False)),
+        overrides=dict(policy_kwargs=_FAIR_NETWORKS.format(shared=False, chunks="")),
     ),
     # the parameter-shared critic against multi and single on the from-scratch entry, before the tuned fair grid
     "shared-critic": dict(
