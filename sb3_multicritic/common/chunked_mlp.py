@@ -11,6 +11,7 @@ from typing import Any
 
 import torch as th
 from torch import nn
+from torch.autograd.function import once_differentiable
 
 from sb3_multicritic.common.activations import FastTanh, _rational_tanh
 
@@ -80,6 +81,7 @@ class _ChunkedMLP(th.autograd.Function):
         return outputs[-1]
 
     @staticmethod
+    @once_differentiable
     def backward(ctx: Any, grad_output: th.Tensor) -> tuple[th.Tensor | None, ...]:
         inputs, *outputs = ctx.saved_tensors
         layers, chunk_rows = ctx.layers, ctx.chunk_rows
