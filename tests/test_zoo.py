@@ -1,6 +1,7 @@
 """The rl_zoo3 launcher and the shipped zoo_configs."""
 
 import csv
+import json
 from pathlib import Path
 
 import pytest
@@ -225,6 +226,10 @@ def test_a_trained_agent_continues_on_a_fleet_of_another_size(tmp_path):
     small, large = MultiCriticPPO.load(small_zip), MultiCriticPPO.load(large_zip)
     assert small.n_critics == 2 and large.n_critics == 3 and large.critic == "shared" and large.num_timesteps >= 256
     assert not small.policy.fast_tanh and large.policy.fast_tanh and large.policy.slot_chunk_rows == 64  # the entry's
+    (record,) = (tmp_path / "large").glob("mcppo/*/provenance.json")
+    trained_with = json.loads(record.read_text())
+    assert trained_with["precision"] == "float32" and trained_with["arguments"]["n_critics"] == 3
+    assert trained_with["arguments"]["policy_kwargs"]["slot_chunk_rows"] == 64 and "torch" in trained_with["machine"]
     before, after = small.policy.state_dict(), large.policy.state_dict()
     carried = [key for key in before if key != "log_std" and before[key].shape == after[key].shape]
     assert any("value" in key for key in carried) and any("action" in key for key in carried)

@@ -8,7 +8,9 @@ of an entry with ``vectorization_mode: vector_entry_point`` is the id's batched 
 the keys ``info_keys``, default all); evaluation envs stay rl_zoo3's (the Bullet env for the quadcopter ids, the
 reference physics). ``--trained-agent`` (``-i``) continues a model on a fleet of another size (``--env-kwargs
 n_drones:N``, or the entry's): :func:`~sb3_multicritic.resize_fleet` carries its shared actor and shared critic over
-(a fleet-size curriculum). The training curve is written as ``progress.csv`` beside the model."""
+(a fleet-size curriculum), taking the entry's settings of how the policy computes (``fast_tanh``,
+``slot_chunk_rows``, ``mixed_precision``). The training curve is written as ``progress.csv`` beside the model, and
+what it trained with as ``provenance.json`` (:func:`~sb3_multicritic.tools.provenance.provenance`)."""
 
 from typing import Any
 
@@ -17,6 +19,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_multicritic.common.checkpoints import write_json_atomically
 from sb3_multicritic.common.evaluation import evaluation_env_kwargs
 from sb3_multicritic.common.vec_env import VECTORIZATION_MODES, make_vec_env_from_id, naming_env_kwargs
 
@@ -77,6 +80,14 @@ class ExperimentManager(exp_manager.ExperimentManager):
         if self.tensorboard_log is None:
             model.set_logger(configure(self.save_path, ["stdout", "csv"] if self.verbose >= 1 else ["csv"]))
         super().learn(model)
+
+    def save_trained_model(self, model: BaseAlgorithm) -> None:
+        """rl_zoo3's, and ``provenance.json`` beside the zip: the resolved arguments, the precision, the versions, the
+        CPU and the commit."""
+        from sb3_multicritic.tools.provenance import provenance
+
+        super().save_trained_model(model)
+        write_json_atomically(f"{self.save_path}/provenance.json", provenance(model))
 
     def _load_pretrained_agent(self, hyperparams: dict[str, Any], env: VecEnv) -> BaseAlgorithm:
         """rl_zoo3's (``policy`` and ``policy_kwargs`` kept from the model), but for ``mcppo`` the entry's
