@@ -115,9 +115,7 @@ class ExperimentManager(exp_manager.ExperimentManager):
             )
             print(f"Loaded the pretrained agent of {saved.n_critics} agents, resized to {resized.n_critics}")
             return resized
-        if all(saved.policy_kwargs.get(key) == value for key, value in computation.items()):
-            return super()._load_pretrained_agent(hyperparams, env)
-        print(f"Loading pretrained agent, with the entry's {computation}")
+        print("Loading pretrained agent" + (f", with the entry's {computation}" if computation else ""))
         return MultiCriticPPO.load(
             self.trained_agent,
             env=env,
