@@ -36,16 +36,19 @@ class Interrupt(BaseCallback):
 
 
 class CtrlC(BaseCallback):
-    """Sends this process SIGINT ``times`` times in a row once ``at`` steps are reached (a user pressing Ctrl-C)."""
+    """
+    Sends this process ``signum`` ``times`` times in a row once ``at`` steps are reached (a user pressing Ctrl-C;
+    SIGTERM: ``kill``, or a scheduler stopping the job).
+    """
 
-    def __init__(self, at: int, times: int = 1):
+    def __init__(self, at: int, times: int = 1, signum: int = signal.SIGINT):
         super().__init__()
-        self.at, self.times = at, times
+        self.at, self.times, self.signum = at, times, signum
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self.at:
             for _ in range(self.times):
-                os.kill(os.getpid(), signal.SIGINT)
+                os.kill(os.getpid(), self.signum)
             self.times = 0
         return True
 
@@ -73,15 +76,17 @@ def test_interrupted_training_resumes_to_the_same_step_count(tmp_path):
     assert sorted(p.name for p in (tmp_path / "b").iterdir()) == ["checkpoint.zip", "checkpoint_vecnormalize.pkl"]
 
 
-def test_ctrl_c_saves_the_last_update_as_a_checkpoint_that_resumes(tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_ctrl_c_saves_the_last_update_as_a_checkpoint_that_resumes(tmp_path, signum):
     """Ctrl-C at step 600 (in the rollout from 512): the checkpoint is the model of 512 steps; resumed, it ends at 1024."""
     total, rollout = 1024, 128
     with pytest.raises(TrainingInterrupted, match="checkpoint at 512 steps saved to") as interrupted:
         train_with_checkpoints(
-            MultiCriticPPO, _env(), total, tmp_path / "b", 10_000, model_kwargs=MODEL_KWARGS, callback=CtrlC(600)
+            MultiCriticPPO, _env(), total, tmp_path / "b", 10_000, model_kwargs=MODEL_KWARGS, callback=CtrlC(600, 1, signum)
         )
     assert interrupted.value.num_timesteps == 512 and interrupted.value.path == tmp_path / "b" / "checkpoint.zip"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # Python's own handler is back
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # Python's own handlers are back
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
     checkpoint = MultiCriticPPO.load(tmp_path / "b" / "checkpoint.zip")
     up_to_then = train_with_checkpoints(MultiCriticPPO, _env(), 512, tmp_path / "a", 10_000, model_kwargs=MODEL_KWARGS)
     assert checkpoint.num_timesteps == 512 and checkpoint._n_updates == up_to_then._n_updates == 512 // rollout
@@ -91,10 +96,11 @@ def test_ctrl_c_saves_the_last_update_as_a_checkpoint_that_resumes(tmp_path):
     assert resumed.num_timesteps == total
 
 
-def test_a_second_ctrl_c_quits_at_once(tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_second_ctrl_c_quits_at_once(tmp_path, signum):
     with pytest.raises(KeyboardInterrupt) as interrupted:
         train_with_checkpoints(
-            MultiCriticPPO, _env(), 1024, tmp_path, 10_000, model_kwargs=MODEL_KWARGS, callback=CtrlC(300, times=2)
+            MultiCriticPPO, _env(), 1024, tmp_path, 10_000, model_kwargs=MODEL_KWARGS, callback=CtrlC(300, 2, signum)
         )
     assert type(interrupted.value) is KeyboardInterrupt and not (tmp_path / "checkpoint.zip").exists()
 

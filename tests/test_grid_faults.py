@@ -11,6 +11,7 @@ from pathlib import Path
 import pybullet as p
 import pytest
 
+from sb3_multicritic import MultiCriticPPO
 from sb3_multicritic.experiments import grid, run_grid
 from sb3_multicritic.experiments.grid import RunLock, run_one
 
@@ -27,6 +28,7 @@ GRID = dict(
 )
 RUNNER = f"""
 import sys
+from sb3_multicritic import MultiCriticPPO
 from sb3_multicritic.experiments import grid, run_grid
 specs = grid(**{GRID!r}, timesteps=int(sys.argv[2]))
 print(" ".join(r["status"] for r in run_grid(specs, sys.argv[1], workers=2)), flush=True)
@@ -38,7 +40,8 @@ def specs(timesteps: int):
 
 
 def start_runner(root: Path, timesteps: int) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", RUNNER, str(root), str(timesteps)], stdout=subprocess.PIPE, text=True)
+    command = [sys.executable, "-c", RUNNER, str(root), str(timesteps)]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 def alive(pid: int) -> bool:
@@ -88,6 +91,45 @@ def test_killing_the_runner_kills_its_workers_and_a_rerun_completes_the_grid(tmp
         assert json.loads((folder / "metrics.json").read_text())["num_timesteps"] == 6144
         assert not (folder / "checkpoint.zip").exists() and not list(folder.glob(".*tmp*"))
         assert len(list((folder / "logs").glob("attempt_*"))) <= 2
+
+
+def logged_steps(root: Path) -> dict[str, int]:
+    """The last ``time/total_timesteps`` each run below ``root`` has logged, by run folder."""
+    steps = {}
+    for path in root.glob("**/logs/attempt_0/progress.csv"):
+        rows = path.read_text().splitlines()
+        if len(rows) > 1:
+            column = rows[0].split(",").index("time/total_timesteps")
+            steps[str(path.parents[2].relative_to(root))] = int(float(rows[-1].split(",")[column]))
+    return steps
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_stopping_the_runner_checkpoints_the_runs_in_progress_and_a_rerun_resumes_them(tmp_path, signum):
+    """Ctrl-C or SIGTERM to the runner: each worker saves the update it reached, long before its first checkpoint."""
+    runner = start_runner(tmp_path, 128_000)  # checkpoints every 12,800 steps: none by the time it is stopped
+    workers = wait_until_training(tmp_path, runner, n_runs=2)
+    deadline = time.monotonic() + 60
+    while len(steps := logged_steps(tmp_path)) < 2 or min(steps.values()) < 256:
+        assert time.monotonic() < deadline, "the runs did not log two updates in time"
+        time.sleep(0.1)
+    before = logged_steps(tmp_path)
+    runner.send_signal(signum)
+    _, err = runner.communicate(timeout=120)
+    assert runner.returncode != 0 and "stopping: 2 run(s) in progress save a checkpoint" in err
+    assert not any(alive(pid) for pid in workers), "a grid worker outlived its runner"
+    assert sorted(before) == sorted(spec.name for spec in specs(128_000)[:2])
+    for name, steps in before.items():
+        folder = tmp_path / name
+        assert not (folder / "error.txt").exists() and not (folder / "metrics.json").exists()
+        assert steps <= MultiCriticPPO.load(folder / "checkpoint.zip").num_timesteps < 12_800
+    assert not (tmp_path / specs(128_000)[2].name / "checkpoint.zip").exists()  # queued: never started
+
+    resumed = specs(2048)[:2]  # the stopped runs, to a budget they had not reached
+    assert [r["status"] for r in run_grid(resumed, tmp_path, workers=2)] == ["resumed", "resumed"]
+    for spec in resumed:
+        assert json.loads((tmp_path / spec.name / "metrics.json").read_text())["num_timesteps"] == 2048
+        assert not (tmp_path / spec.name / "checkpoint.zip").exists()
 
 
 def test_a_killed_worker_fails_its_run_and_the_others_complete(tmp_path):

@@ -72,7 +72,7 @@ def vecnormalize_path(model_path: str | Path) -> Path:
 
 
 class TrainingInterrupted(KeyboardInterrupt):
-    """Ctrl-C stopped a training after saving its checkpoint ``path`` (at ``num_timesteps``), which resumes it."""
+    """A stop request (Ctrl-C, SIGTERM) ended a training after saving its checkpoint ``path`` (at ``num_timesteps``)."""
 
     def __init__(self, path: str | Path, num_timesteps: int):
         super().__init__(f"interrupted: checkpoint at {num_timesteps:,} steps saved to {path}")
@@ -86,9 +86,9 @@ class AtomicCheckpointCallback(BaseCallback):
 
     Checkpoints are taken between a policy update and the next rollout, so a training resumed from one
     (:func:`train_with_checkpoints`) redoes no update and ends at the same step count as an uninterrupted one.
-    Setting ``stop_requested`` (Ctrl-C does, in :func:`train_with_checkpoints`) ends the training at the next env
-    step with a checkpoint of the last update: the rollout in progress is dropped, the step count set back to its
-    start (``interrupted`` then reads True).
+    Setting ``stop_requested`` (Ctrl-C or SIGTERM does, in :func:`train_with_checkpoints`) ends the training at the
+    next env step with a checkpoint of the last update: the rollout in progress is dropped, the step count set back
+    to its start (``interrupted`` then reads True).
 
     :param folder: where the checkpoint goes
     :param save_freq: steps (all envs together) between checkpoints
@@ -151,7 +151,8 @@ def train_with_checkpoints(
     :param callback: more callbacks
     :param logger: an SB3 logger for the model (e.g. ``configure(folder, ["csv"])``)
     :return: the trained model
-    :raises TrainingInterrupted: after Ctrl-C (:func:`stop_on_ctrl_c`), with the checkpoint that resumes it
+    :raises TrainingInterrupted: after Ctrl-C or SIGTERM (:func:`stop_on_interrupt`), with the checkpoint that
+        resumes it
     """
     checkpoint = AtomicCheckpointCallback(folder, save_freq)
     callbacks = CallbackList([checkpoint] + ([callback] if callback is not None else []))
@@ -166,38 +167,45 @@ def train_with_checkpoints(
         remaining, learn_kwargs = max(0, total_timesteps - model.num_timesteps), {**learn_kwargs, "reset_num_timesteps": False}
     if logger is not None:
         model.set_logger(logger)
-    with stop_on_ctrl_c(checkpoint):
+    with stop_on_interrupt(checkpoint):
         model.learn(remaining, callback=callbacks, **learn_kwargs)
     if checkpoint.interrupted:
         raise TrainingInterrupted(checkpoint.path, model.num_timesteps)
     return model
 
 
+#: The signals that stop a training with a checkpoint (Ctrl-C; ``kill``'s default, as a scheduler or the grid's runner
+#: sends it), each with Python's default handler: a signal with another handler is left alone.
+STOP_SIGNALS = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
+
+
 @contextmanager
-def stop_on_ctrl_c(checkpoint: AtomicCheckpointCallback) -> Iterator[None]:
+def stop_on_interrupt(checkpoint: AtomicCheckpointCallback) -> Iterator[None]:
     """
-    While in the block, the first Ctrl-C sets ``checkpoint.stop_requested`` (the training stops at its next env step
-    with a checkpoint); a second one raises KeyboardInterrupt at once. Nothing changes outside the main thread or
-    where SIGINT is not Python's default handler (e.g. ignored by a grid worker).
+    While in the block, the first Ctrl-C (SIGINT) or SIGTERM sets ``checkpoint.stop_requested`` (the training stops at
+    its next env step with a checkpoint); a second one raises KeyboardInterrupt at once. A signal whose handler is not
+    Python's default is left alone (SIGINT ignored, as in a grid worker or a job started with ``&`` by a shell without
+    job control; a handler of the caller's), and nothing changes outside the main thread.
     """
-    if (
-        threading.current_thread() is not threading.main_thread()
-        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
-    ):
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
+    handled = [signum for signum, default in STOP_SIGNALS.items() if signal.getsignal(signum) is default]
 
     def request_stop(signum: int, frame: Any) -> None:
         if checkpoint.stop_requested:
             raise KeyboardInterrupt
         checkpoint.stop_requested = True
-        print("\nCtrl-C: saving a checkpoint at the next env step (Ctrl-C again quits without it)", file=sys.stderr)
+        name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+        print(f"\n{name}: saving a checkpoint at the next env step ({name} again quits without it)", file=sys.stderr)
 
-    signal.signal(signal.SIGINT, request_stop)
+    for signum in handled:
+        signal.signal(signum, request_stop)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        for signum in handled:
+            signal.signal(signum, STOP_SIGNALS[signum])
 
 
 def attempt_logger(folder: str | Path, formats: tuple[str, ...] = ("csv",)) -> Logger:

@@ -11,16 +11,21 @@ run leaves ``error.txt`` and the grid goes on.
 A process trains a run only while it holds the run's lock (``run.lock``, released by the system when the process
 dies), so no two processes train one run, and a rerun takes over the runs of a killed grid at once. The local
 backend trains each run in a fresh worker process that exits when the runner does (even when the runner is
-killed), and a worker that dies marks its run failed and the grid goes on.
+killed), and a worker that dies marks its run failed and the grid goes on. Ctrl-C or SIGTERM to the runner stops
+the grid with a checkpoint of every run in progress (the workers save theirs at their next env step; a second
+Ctrl-C kills them at once), so that the same command resumes each run from where it stopped.
 """
 
 import json
 import os
 import platform
 import signal
+import sys
 import threading
 import time
 import traceback
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -336,10 +341,19 @@ def _exit_with(parent_pid: int, period: float = 0.2) -> None:
 
 
 def _worker(spec: RunSpec, root: str, results: Any, parent_pid: int) -> None:
-    """A grid worker process: one run, its result sent back; it dies with the runner and leaves Ctrl-C to it."""
+    """
+    A grid worker process: one run, its result sent back; it dies with the runner and leaves Ctrl-C to it. SIGTERM
+    (from the runner when it is stopped) ends its training with a checkpoint: status ``"interrupted"``.
+    """
+    from sb3_multicritic.common.checkpoints import TrainingInterrupted
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_exit_with, args=(parent_pid,), daemon=True).start()
-    results.send(run_one(spec, root))
+    try:
+        result = run_one(spec, root)
+    except TrainingInterrupted as interrupted:
+        result = dict(name=spec.name, status="interrupted", error=str(interrupted))
+    results.send(result)
     results.close()
 
 
@@ -364,7 +378,11 @@ def _receive(receiver: Any) -> dict[str, Any] | None:
 
 
 def _run_in_worker_processes(specs: list[RunSpec], root: Path, workers: int) -> list[dict[str, Any]]:
-    """Each run in a fresh spawned process, ``workers`` at a time; a dead worker's run is failed and the rest go on."""
+    """
+    Each run in a fresh spawned process, ``workers`` at a time; a dead worker's run is failed and the rest go on.
+    The first Ctrl-C or SIGTERM stops the workers with their checkpoints (:func:`_stop_workers`), then raises
+    KeyboardInterrupt; a second one, or any other exception, kills them.
+    """
     import multiprocessing
     from multiprocessing.connection import wait
 
@@ -372,39 +390,85 @@ def _run_in_worker_processes(specs: list[RunSpec], root: Path, workers: int) -> 
     results: list[dict[str, Any] | None] = [None] * len(specs)
     queue = list(range(len(specs)))
     running: dict[Any, tuple[int, Any, Any]] = {}  # process sentinel -> (spec index, process, result receiver)
-    try:
-        while queue or running:
-            while queue and len(running) < workers:
-                index = queue.pop(0)
-                receiver, sender = context.Pipe(duplex=False)
-                process = context.Process(
-                    target=_worker,
-                    args=(specs[index], str(root), sender, os.getpid()),
-                    daemon=True,
-                    name=f"grid worker: {specs[index].name}",
-                )
-                process.start()
-                sender.close()
-                running[process.sentinel] = (index, process, receiver)
-            receivers = {receiver: sentinel for sentinel, (_, _, receiver) in running.items()}
-            for ready in wait([*running, *receivers]):
-                if ready in receivers:  # a result: taken before the worker exits, so that it never blocks on the pipe
-                    if receivers[ready] in running:  # (else its worker's exit came first in this batch: read there)
-                        index, _, receiver = running[receivers[ready]]
+    with _sigterm_as_ctrl_c():
+        try:
+            while queue or running:
+                while queue and len(running) < workers:
+                    index = queue.pop(0)
+                    receiver, sender = context.Pipe(duplex=False)
+                    process = context.Process(
+                        target=_worker,
+                        args=(specs[index], str(root), sender, os.getpid()),
+                        daemon=True,
+                        name=f"grid worker: {specs[index].name}",
+                    )
+                    process.start()
+                    sender.close()
+                    running[process.sentinel] = (index, process, receiver)
+                receivers = {receiver: sentinel for sentinel, (_, _, receiver) in running.items()}
+                for ready in wait([*running, *receivers]):
+                    if ready in receivers:  # a result: taken before the worker exits, so that it never blocks on the pipe
+                        if receivers[ready] in running:  # (else its worker's exit came first in this batch: read there)
+                            index, _, receiver = running[receivers[ready]]
+                            results[index] = results[index] or _receive(receiver)
+                    elif ready in running:
+                        index, process, receiver = running.pop(ready)
+                        process.join()
                         results[index] = results[index] or _receive(receiver)
-                elif ready in running:
-                    index, process, receiver = running.pop(ready)
-                    process.join()
-                    results[index] = results[index] or _receive(receiver)
-                    receiver.close()
-                    if results[index] is None:
-                        results[index] = _worker_died(specs[index], root, process.exitcode)
-    finally:  # an exception or Ctrl-C in the runner: the workers go with it (their checkpoints stay)
-        for _, process, receiver in running.values():
-            process.kill()
+                        receiver.close()
+                        if results[index] is None:
+                            results[index] = _worker_died(specs[index], root, process.exitcode)
+        except KeyboardInterrupt:
+            _stop_workers(running)
+            raise
+        finally:  # an exception or a second Ctrl-C in the runner: the workers go with it (their checkpoints stay)
+            for _, process, receiver in running.values():
+                process.kill()
+                process.join()
+                receiver.close()
+    return results  # type: ignore[return-value]
+
+
+#: How long a stopped runner waits for its workers' checkpoints before it kills them: a worker reaches its next env
+#: step after the update in progress (SIGTERM kills at once a worker that is starting or evaluating its final model).
+STOP_TIMEOUT = 600.0
+
+
+def _stop_workers(running: dict[Any, tuple[int, Any, Any]]) -> None:
+    """SIGTERM to every running worker, then wait (at most :data:`STOP_TIMEOUT`) until each has saved and exited."""
+    from multiprocessing.connection import wait
+
+    if running:
+        print(
+            f"stopping: {len(running)} run(s) in progress save a checkpoint at their next env step (Ctrl-C again kills them)",
+            file=sys.stderr,
+            flush=True,
+        )
+    for _, process, _ in running.values():
+        process.terminate()
+    deadline = time.monotonic() + STOP_TIMEOUT
+    while running and time.monotonic() < deadline:
+        for ready in wait(list(running), timeout=deadline - time.monotonic()):
+            _, process, receiver = running.pop(ready)
             process.join()
             receiver.close()
-    return results  # type: ignore[return-value]
+
+
+@contextmanager
+def _sigterm_as_ctrl_c() -> Iterator[None]:
+    """In the block, SIGTERM raises KeyboardInterrupt as Ctrl-C does (in the main thread, over the default handler)."""
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
