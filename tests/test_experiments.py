@@ -405,6 +405,7 @@ def test_every_arm_against_single_and_multi_rows_difference_ratio_interval_and_t
     assert "### multi / hybrid" in tables and "### shared / single" not in tables  # only arms that ran
     one_seed = markdown_tables({("E", 5, "multi"): _cell([8.0]), ("E", 5, "single"): _cell([4.0, 6.0])})
     assert "| E | 5 | 8 | 5 | 3 | 1.60 |" in one_seed and "| n/a (one seed) |" in one_seed  # no test of a single value
+    assert "| E | 5 | multi | 1 | 8 | n/a | 8 | 8 | 8 | n/a | 5 |" in one_seed  # no SD of a single value either
     navigation = {
         ("quad_envs/MultiQuadNav-v0", 4, critic): _cell(values)
         for critic, values in (("multi", [3.0, 5.0]), ("single", [1.0, 3.0]))

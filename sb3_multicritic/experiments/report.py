@@ -222,8 +222,11 @@ def _sort_key(key: tuple[str, int, str]) -> tuple[str, int, int]:
 
 
 def _cell_row(key: tuple[str, int, str], cell: dict[str, Any], numbers: tuple[float, ...], *extra: str) -> str:
-    """A cell's table row: env, n, critic, seeds, then ``numbers`` to 4 significant digits and ``extra`` as given."""
-    values = [f"{number:.4g}" for number in numbers] + list(extra)
+    """
+    A cell's table row: env, n, critic, seeds, then ``numbers`` to 4 significant digits (``n/a`` where undefined, as
+    the SD of one seed) and ``extra`` as given.
+    """
+    values = ["n/a" if np.isnan(number) else f"{number:.4g}" for number in numbers] + list(extra)
     return f"| {key[0]} | {key[1]} | {key[2]} | {cell['seeds']} | " + " | ".join(values) + " |"
 
 
