@@ -2,6 +2,10 @@
 
 import csv
 import json
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -103,6 +107,27 @@ def test_train_then_enjoy_then_optimize(tmp_path):
     )
     reports = list((tmp_path / "opt" / "mcppo").glob("report_*.csv"))
     assert len(reports) == 1 and len(reports[0].read_text().splitlines()) == 3  # header + 2 trials
+
+
+def test_sigterm_stops_a_training_with_the_model_saved(tmp_path):
+    """``kill`` (SIGTERM) during training: rl_zoo3 saves the model trained so far, as on Ctrl-C, and exits cleanly."""
+    env_id = "sb3_multicritic/MultiAgentGoal-v0"
+    command = [sys.executable, "-m", "sb3_multicritic.zoo", "train", "--algo", "mcppo", "--env", env_id, "-n", "10000000"]
+    command += ["-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0", "--num-threads", "1"]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not [path for path in tmp_path.glob("mcppo/*/progress.csv") if path.stat().st_size > 0]:
+            assert time.monotonic() < deadline and process.poll() is None, "the training did not log an update in time"
+            time.sleep(0.2)
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=120)
+    finally:
+        process.kill()
+    assert process.returncode == 0, err
+    (model_zip,) = tmp_path.glob("mcppo/*/*.zip")
+    assert 0 < MultiCriticPPO.load(model_zip).num_timesteps < 10_000_000
+    assert (model_zip.parent / "provenance.json").exists()
 
 
 def test_unknown_command():

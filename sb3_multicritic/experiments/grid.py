@@ -24,13 +24,12 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from sb3_multicritic.common.checkpoints import write_json_atomically
+from sb3_multicritic.tools.cli import sigterm_as_ctrl_c
 from sb3_multicritic.zoo.entry import training_setup, zoo_env_kwargs, zoo_hyperparams
 
 #: Every profile trains the from-scratch entry (``zoo_configs/mcppo_from_scratch.yml``, on the batched env) with the
@@ -390,7 +389,7 @@ def _run_in_worker_processes(specs: list[RunSpec], root: Path, workers: int) -> 
     results: list[dict[str, Any] | None] = [None] * len(specs)
     queue = list(range(len(specs)))
     running: dict[Any, tuple[int, Any, Any]] = {}  # process sentinel -> (spec index, process, result receiver)
-    with _sigterm_as_ctrl_c():
+    with sigterm_as_ctrl_c():
         try:
             while queue or running:
                 while queue and len(running) < workers:
@@ -452,23 +451,6 @@ def _stop_workers(running: dict[Any, tuple[int, Any, Any]]) -> None:
             _, process, receiver = running.pop(ready)
             process.join()
             receiver.close()
-
-
-@contextmanager
-def _sigterm_as_ctrl_c() -> Iterator[None]:
-    """In the block, SIGTERM raises KeyboardInterrupt as Ctrl-C does (in the main thread, over the default handler)."""
-    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
-        yield
-        return
-
-    def interrupt(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:

@@ -1,9 +1,12 @@
 """What our command lines share: an expected failure is one line naming it, the traceback is behind ``--debug``."""
 
 import shlex
+import signal
 import sys
+import threading
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import gymnasium as gym
@@ -14,6 +17,27 @@ from sb3_multicritic.common.joint_envs import MissingExtraError
 #: not installed): one line. Anything else is a bug and keeps its traceback.
 EXPECTED_ERRORS = (ValueError, TypeError, KeyError, OSError, zipfile.BadZipFile, gym.error.Error, MissingExtraError)
 DEBUG_FLAG = "--debug"
+
+
+@contextmanager
+def sigterm_as_ctrl_c() -> Iterator[None]:
+    """
+    In the block, SIGTERM (``kill``, a scheduler stopping the job) raises KeyboardInterrupt as Ctrl-C does, so that
+    what handles Ctrl-C (a checkpoint, rl_zoo3's save of the model) handles it too; only in the main thread and over
+    the default handler.
+    """
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def add_debug_flag(parser) -> None:

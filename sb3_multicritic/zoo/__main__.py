@@ -1,12 +1,13 @@
 """``python -m sb3_multicritic.zoo {train,enjoy,optimize} [rl_zoo3 arguments]``: rl_zoo3's CLI with ``mcppo``.
 
 ``train`` and ``optimize`` (train with ``-optimize``) use ``zoo_configs/<algo>.yml`` unless ``--conf-file`` is
-given; ``enjoy`` replays a trained model from the log folder (``--folder``, default ``logs``).
+given; ``enjoy`` replays a trained model from the log folder (``--folder``, default ``logs``). SIGTERM stops a
+training as Ctrl-C does: rl_zoo3 saves the model trained so far.
 """
 
 import sys
 
-from sb3_multicritic.tools.cli import run_command
+from sb3_multicritic.tools.cli import run_command, sigterm_as_ctrl_c
 from sb3_multicritic.tools.runtime import keep_freed_memory
 from sb3_multicritic.zoo import default_config, register, validate_config
 
@@ -44,7 +45,8 @@ def main(argv: list[str] | None = None) -> None:
     else:
         from rl_zoo3.enjoy import enjoy as run
     sys.argv = [f"rl_zoo3.{command}", *args]
-    run()
+    with sigterm_as_ctrl_c():  # rl_zoo3 saves the model trained so far on Ctrl-C, and so on SIGTERM
+        run()
 
 
 if __name__ == "__main__":
