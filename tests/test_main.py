@@ -12,6 +12,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 import torch as th
+from stop_signals import signal_once_logged
 
 from sb3_multicritic import MultiCriticPPO
 from sb3_multicritic.__main__ import main
@@ -76,19 +77,9 @@ def test_ctrl_c_during_training_saves_a_checkpoint_and_prints_the_resume_command
         "--output",
         str(tmp_path),
     ]
-    process = subprocess.Popen(
-        [sys.executable, "-m", "sb3_multicritic", *arguments], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
-    )
-    try:
-        deadline = time.monotonic() + 120
-        progress = tmp_path / "logs" / "attempt_0" / "progress.csv"
-        while not (progress.exists() and progress.stat().st_size > 0) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        process.send_signal(signal.SIGINT)
-        _, err = process.communicate(timeout=120)
-    finally:
-        process.kill()
-    assert process.returncode == 130, err
+    command = [sys.executable, "-m", "sb3_multicritic", *arguments]
+    returncode, err = signal_once_logged(command, tmp_path, "logs/attempt_0/progress.csv", signal.SIGINT)
+    assert returncode == 130, err
     told = [line for line in err.splitlines() if line.strip() and not line.startswith(("pybullet build time", "Ctrl-C"))]
     assert len(told) == 1 and told[0].startswith("interrupted: checkpoint at ")
     assert told[0].endswith("resume with: python -m sb3_multicritic " + " ".join(arguments))

@@ -3,14 +3,13 @@
 import csv
 import json
 import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 import torch as th
 import yaml
+from stop_signals import signal_once_logged
 
 from sb3_multicritic import MultiCriticPPO
 from sb3_multicritic.zoo import default_config
@@ -114,17 +113,8 @@ def test_sigterm_stops_a_training_with_the_model_saved(tmp_path):
     env_id = "sb3_multicritic/MultiAgentGoal-v0"
     command = [sys.executable, "-m", "sb3_multicritic.zoo", "train", "--algo", "mcppo", "--env", env_id, "-n", "10000000"]
     command += ["-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0", "--num-threads", "1"]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 120
-        while not [path for path in tmp_path.glob("mcppo/*/progress.csv") if path.stat().st_size > 0]:
-            assert time.monotonic() < deadline and process.poll() is None, "the training did not log an update in time"
-            time.sleep(0.2)
-        process.send_signal(signal.SIGTERM)
-        _, err = process.communicate(timeout=120)
-    finally:
-        process.kill()
-    assert process.returncode == 0, err
+    returncode, err = signal_once_logged(command, tmp_path, "mcppo/*/progress.csv", signal.SIGTERM)
+    assert returncode == 0, err
     (model_zip,) = tmp_path.glob("mcppo/*/*.zip")
     assert 0 < MultiCriticPPO.load(model_zip).num_timesteps < 10_000_000
     assert (model_zip.parent / "provenance.json").exists()
