@@ -42,9 +42,9 @@ def by_hand_similarity(vector):
     return 1.0 - abs(1.0 - cosine)
 
 
-@pytest.mark.parametrize("backend", ["local", "ray"])
-def test_tiny_grid_runs_and_its_report_has_every_row(tmp_path, backend):
-    results = run_grid(tiny_grid(), tmp_path / "results", backend=backend, workers=2)
+@pytest.mark.parametrize("backend, num_threads", [("local", 2), ("ray", 1)])
+def test_tiny_grid_runs_and_its_report_has_every_row(tmp_path, backend, num_threads):
+    results = run_grid(tiny_grid(), tmp_path / "results", backend=backend, workers=2, num_threads=num_threads)
     assert [r["status"] for r in results] == ["done"] * 4
     runs = collect(tmp_path / "results")
     assert len(runs) == 4 and all(run["num_timesteps"] == 512 for run in runs)
@@ -53,9 +53,11 @@ def test_tiny_grid_runs_and_its_report_has_every_row(tmp_path, backend):
         assert run["aggregated_reward"] == pytest.approx(sum(run["per_agent_return"]))
         assert run["similarity"] == pytest.approx(by_hand_similarity(run["per_agent_return"]))
         assert run["wall_seconds"] > 0 and run["machine"]["cpus"] >= 1
+        assert run["machine"]["torch_threads"] == num_threads  # what the worker trained with
     report = write_report(tmp_path / "results", tmp_path / "report").read_text()
     assert "4 runs; budget per run: 512 env steps; seeds 0..1 (2); deterministic evaluation over 2 episodes" in report
     assert '"n_steps": 64' in report and "- Machine (4 runs): " in report
+    assert ("2 torch threads per run" in report) is (num_threads == 2)
     assert all(run["machine"]["native_bfloat16"] is native_bfloat16("cpu") for run in runs)
     assert ("no native bfloat16 (mixed_precision hidden layers in float32)" in report) is not native_bfloat16("cpu")
     for critic in ("single", "multi"):
@@ -420,6 +422,7 @@ def test_every_arm_against_single_and_multi_rows_difference_ratio_interval_and_t
         (["--seeds", "0"], "--seeds must be positive integers, got 0"),
         (["--timesteps", "-5"], "--timesteps must be positive integers, got -5"),
         (["--workers", "0"], "--workers must be positive integers, got 0"),
+        (["--num-threads", "0"], "--num-threads must be positive integers, got 0"),
         (["--n-drones", "2", "0"], "--n-drones must be positive integers, got 0"),
     ],
 )
@@ -703,11 +706,12 @@ def test_the_cost_table_equals_a_hand_computation(tmp_path):
             folder.mkdir(parents=True)
             text = "time/total_timesteps,time/time_elapsed\n" + "".join(f"{t},{e}\n" for t, e in rows)
             (folder / "progress.csv").write_text(text)
-        runs.append({**run, "num_timesteps": attempts[-1][-1][0]})
+        machine = dict(torch_threads=2) if critic == "single" else {}  # multi's runs predate the record: one core
+        runs.append({**run, "num_timesteps": attempts[-1][-1][0], "machine": machine})
     table = "\n".join(cost_lines(tmp_path, runs))
     multi_hours = (10000 / 100 + 12000 / 50) / 3600  # each run's steps at its median rate: the hour stopped not counted
     assert f"| quad_envs/MultiQuadNav-v0 | 4 | multi | 2 | {multi_hours:.2f} | {np.median([100, 50]):,.0f} |" in table
-    assert f"| quad_envs/MultiQuadNav-v0 | 4 | single | 1 | {25000 / 200 / 3600:.2f} | 200 |" in table
+    assert f"| quad_envs/MultiQuadNav-v0 | 4 | single | 1 | {2 * 25000 / 200 / 3600:.2f} | 200 |" in table  # 2 cores
     assert table.index("| single |") < table.index("| multi |")  # the report's order of the arms
     assert cost_lines(tmp_path / "nothing", runs) == []
 

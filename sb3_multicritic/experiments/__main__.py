@@ -69,6 +69,12 @@ def main(argv: list[str] | None = None) -> None:
     run.add_argument("--backend", choices=["local", "ray"], default="local")
     run.add_argument("--workers", type=int, help="parallel runs (default: the number of cores)")
     run.add_argument("--ray-address", help="an existing Ray cluster (default: a local instance)")
+    run.add_argument(
+        "--num-threads",
+        type=int,
+        default=1,
+        help="torch threads per run (default 1, fastest for runs side by side; 2 lets a lone long run use two cores)",
+    )
     report = commands.add_parser("report", help="tables and figures from a results folder")
     report.add_argument("--root", type=Path, required=True)
     report.add_argument("--out", type=Path, required=True)
@@ -107,6 +113,7 @@ def main(argv: list[str] | None = None) -> None:
             ("--seeds", [args.seeds]),
             ("--timesteps", [args.timesteps]),
             ("--workers", [args.workers]),
+            ("--num-threads", [args.num_threads]),
             ("--n-drones", args.n_drones or []),
         ):
             bad = [value for value in values if value is not None and value < 1]
@@ -162,7 +169,14 @@ def main(argv: list[str] | None = None) -> None:
     budget = describe_budget(settings["timesteps"])
     console.print(f"{len(specs)} runs of {budget} steps ({origin}) in {args.root}, {args.backend} backend")
     try:
-        results = run_grid(specs, args.root, backend=args.backend, workers=args.workers, ray_address=args.ray_address)
+        results = run_grid(
+            specs,
+            args.root,
+            backend=args.backend,
+            workers=args.workers,
+            ray_address=args.ray_address,
+            num_threads=args.num_threads,
+        )
     except KeyboardInterrupt:
         console.print(
             f"interrupted: complete runs are kept in {args.root}; the same command again resumes the others "

@@ -242,10 +242,12 @@ class RunLock:
             self._file = None
 
 
-def run_one(spec: RunSpec, root: str | Path) -> dict[str, Any]:
+def run_one(spec: RunSpec, root: str | Path, num_threads: int = 1) -> dict[str, Any]:
     """
     Train, evaluate and record one run; skip it if complete, resume it from its checkpoint if interrupted, leave
     it (status ``"busy"``) if another live process holds its lock.
+
+    :param num_threads: torch threads of the training (recorded as ``machine.torch_threads``)
 
     :return: ``{"name", "status": "skipped" | "done" | "resumed" | "failed" | "busy", ...}``
     """
@@ -281,7 +283,7 @@ def run_one(spec: RunSpec, root: str | Path) -> dict[str, Any]:
             (folder / "metrics.json").unlink()  # last: a kill before it leaves the checkpoint to go on from
         resumed = (folder / "checkpoint.zip").exists()
         try:
-            metrics = _train_and_evaluate(spec, folder)
+            metrics = _train_and_evaluate(spec, folder, num_threads)
         except Exception:  # a failed run is reported and the grid goes on
             (folder / "error.txt").write_text(traceback.format_exc())
             return dict(name=spec.name, status="failed", error=traceback.format_exc(limit=3))
@@ -339,7 +341,7 @@ def _exit_with(parent_pid: int, period: float = 0.2) -> None:
     os._exit(1)
 
 
-def _worker(spec: RunSpec, root: str, results: Any, parent_pid: int) -> None:
+def _worker(spec: RunSpec, root: str, results: Any, parent_pid: int, num_threads: int) -> None:
     """
     A grid worker process: one run, its result sent back; it dies with the runner and leaves Ctrl-C to it. SIGTERM
     (from the runner when it is stopped) ends its training with a checkpoint: status ``"interrupted"``.
@@ -349,7 +351,7 @@ def _worker(spec: RunSpec, root: str, results: Any, parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_exit_with, args=(parent_pid,), daemon=True).start()
     try:
-        result = run_one(spec, root)
+        result = run_one(spec, root, num_threads)
     except TrainingInterrupted as interrupted:
         result = dict(name=spec.name, status="interrupted", error=str(interrupted))
     results.send(result)
@@ -376,7 +378,7 @@ def _receive(receiver: Any) -> dict[str, Any] | None:
         return None
 
 
-def _run_in_worker_processes(specs: list[RunSpec], root: Path, workers: int) -> list[dict[str, Any]]:
+def _run_in_worker_processes(specs: list[RunSpec], root: Path, workers: int, num_threads: int) -> list[dict[str, Any]]:
     """
     Each run in a fresh spawned process, ``workers`` at a time; a dead worker's run is failed and the rest go on.
     The first Ctrl-C or SIGTERM stops the workers with their checkpoints (:func:`_stop_workers`), then raises
@@ -397,7 +399,7 @@ def _run_in_worker_processes(specs: list[RunSpec], root: Path, workers: int) -> 
                     receiver, sender = context.Pipe(duplex=False)
                     process = context.Process(
                         target=_worker,
-                        args=(specs[index], str(root), sender, os.getpid()),
+                        args=(specs[index], str(root), sender, os.getpid(), num_threads),
                         daemon=True,
                         name=f"grid worker: {specs[index].name}",
                     )
@@ -453,7 +455,7 @@ def _stop_workers(running: dict[Any, tuple[int, Any, Any]]) -> None:
             receiver.close()
 
 
-def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
+def _train_and_evaluate(spec: RunSpec, folder: Path, num_threads: int = 1) -> dict[str, Any]:
     from stable_baselines3.common.callbacks import CallbackList
 
     import quad_envs  # noqa: F401  (registers the env ids in worker processes)
@@ -469,7 +471,7 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
     from sb3_multicritic.tools.provenance import provenance
     from sb3_multicritic.tools.runtime import configure_cpu_training
 
-    configure_cpu_training()
+    configure_cpu_training(num_threads)
     started = time.perf_counter()
     write_json_atomically(folder / "config.json", asdict(spec))
     hyperparams, setup = training_setup(spec.hyperparams)
@@ -511,20 +513,28 @@ def _train_and_evaluate(spec: RunSpec, folder: Path) -> dict[str, Any]:
 
 
 def run_grid(
-    specs: list[RunSpec], root: str | Path, backend: str = "local", workers: int | None = None, ray_address: str | None = None
+    specs: list[RunSpec],
+    root: str | Path,
+    backend: str = "local",
+    workers: int | None = None,
+    ray_address: str | None = None,
+    num_threads: int = 1,
 ) -> list[dict[str, Any]]:
     """
-    Run every spec: local worker processes (one torch thread each, a fresh one per run; with one worker, in this
-    process) or Ray tasks.
+    Run every spec: local worker processes (a fresh one per run; with one worker, in this process) or Ray tasks.
 
     :param backend: ``"local"`` or ``"ray"``
     :param workers: parallel runs (default: the number of cores)
     :param ray_address: an existing Ray cluster (default: start a local instance)
+    :param num_threads: torch threads per run (one is fastest for several runs side by side; two let a lone long
+        run use both cores of a small machine); a Ray task reserves as many CPUs
     :return: one status per spec, in order
     :raises TypeError, ValueError: before any run, when an env of the grid cannot be built with its kwargs
     """
     from sb3_multicritic.common.vec_env import check_env_kwargs
 
+    if num_threads < 1:
+        raise ValueError(f"num_threads must be a positive number of torch threads per run, got {num_threads}")
     for spec in {(spec.env_id, repr(spec.env_kwargs), spec.n_drones): spec for spec in specs}.values():
         check_env_kwargs(spec.env_id, {**spec.env_kwargs, "n_drones": spec.n_drones})
     root = Path(root)
@@ -534,8 +544,8 @@ def run_grid(
     workers = workers or os.cpu_count() or 1
     if backend == "local":
         if workers == 1:
-            return [run_one(spec, root) for spec in specs]
-        return _run_in_worker_processes(specs, root, workers)
+            return [run_one(spec, root, num_threads) for spec in specs]
+        return _run_in_worker_processes(specs, root, workers, num_threads)
     if backend == "ray":
         from sb3_multicritic.common.joint_envs import require
 
@@ -546,8 +556,8 @@ def run_grid(
                 address=ray_address, num_cpus=None if ray_address else workers, include_dashboard=False, log_to_driver=False
             )
         try:
-            task = ray.remote(num_cpus=1)(run_one)
-            return ray.get([task.remote(spec, str(root)) for spec in specs])
+            task = ray.remote(num_cpus=num_threads)(run_one)
+            return ray.get([task.remote(spec, str(root), num_threads) for spec in specs])
         finally:
             if started:
                 ray.shutdown()

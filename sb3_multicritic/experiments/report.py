@@ -137,6 +137,7 @@ def _machine_line(m: dict[str, Any]) -> str:
         + {True: ", native bfloat16", False: ", no native bfloat16 (mixed_precision hidden layers in float32)"}.get(
             m.get("native_bfloat16"), ""
         )
+        + (f", {m['torch_threads']} torch threads per run" if m.get("torch_threads", 1) > 1 else "")
     )
 
 
@@ -163,7 +164,8 @@ def setup_lines(runs: list[dict[str, Any]]) -> list[str]:
     if walls:
         lines.append(
             f"- Wall time of each run's last attempt: {sum(walls) / 3600:.2f} h in all (median {np.median(walls):.0f} s "
-            "per run, one core each; a resumed run's earlier attempts are not in it, the cost table has every step)."
+            "per run, one core each unless its machine says more threads; a resumed run's earlier attempts are not in it, "
+            "the cost table has every step)."
         )
     machines = Counter(_machine_line(run["machine"]) for run in runs if "machine" in run)
     for described, count in sorted(machines.items()):
@@ -397,7 +399,8 @@ def training_rate(rows: list[dict[str, float]], window: float = 60.0) -> float:
 def cost_lines(root: str | Path, runs: list[dict[str, Any]]) -> list[str]:
     """
     What each cell cost: per run its steps/s (:func:`training_rate`) and the core-hours its steps take at that rate
-    (one core per run); per cell the core-hours summed and the median steps/s. Empty when no run has such a log.
+    (one core per torch thread, ``machine.torch_threads``; one where a run does not record it); per cell the
+    core-hours summed and the median steps/s. Empty when no run has such a log.
     """
     cells: dict[tuple[str, int, str], list[tuple[float, float]]] = defaultdict(list)
     for run in runs:
@@ -405,15 +408,17 @@ def cost_lines(root: str | Path, runs: list[dict[str, Any]]) -> list[str]:
         rate = training_rate(rows)
         if np.isfinite(rate):
             steps = rows[-1].get("time/total_timesteps", run["num_timesteps"])
-            cells[(run["env_id"], run["n_drones"], run["critic"])].append((steps / rate, rate))
+            cores = (run.get("machine") or {}).get("torch_threads", 1)
+            cells[(run["env_id"], run["n_drones"], run["critic"])].append((cores * steps / rate, rate))
     if not cells:
         return []
     lines = [
         "## Cost",
         "",
-        "Per cell: the core-hours its runs trained (each run's steps at its median logged steps/s, one core each; time",
-        "stopped and the evaluation not included) and the median of the runs' steps/s. Runs shared their machine with",
-        "other work, so the steps/s compare arms only roughly; `benchmarks/bench_train.py` measures them side by side.",
+        "Per cell: the core-hours its runs trained (each run's steps at its median logged steps/s, a core per torch",
+        "thread; time stopped and the evaluation not included) and the median of the runs' steps/s. Runs shared their",
+        "machine with other work (and a run with two threads trains faster than one with one), so the steps/s compare",
+        "arms only roughly; `benchmarks/bench_train.py` measures them side by side.",
         "",
         "| env | n | critic | runs | core-hours | median steps/s |",
         "| --- | ---: | --- | ---: | ---: | ---: |",

@@ -55,7 +55,10 @@ def git_commit() -> str | None:
 
 def machine() -> dict[str, Any]:
     """Where a run ran: platform, CPU model and count, the versions (:func:`versions`), whether the CPU computes
-    bfloat16 natively (if not, a ``mixed_precision`` policy trains in float32) and the project's commit."""
+    bfloat16 natively (if not, a ``mixed_precision`` policy trains in float32), the process's torch threads and the
+    project's commit."""
+    import torch as th
+
     from sb3_multicritic.common.policies import native_bfloat16
 
     return dict(
@@ -65,6 +68,7 @@ def machine() -> dict[str, Any]:
         cpus=os.cpu_count(),
         **versions(),
         native_bfloat16=native_bfloat16("cpu"),
+        torch_threads=th.get_num_threads(),
         git_commit=git_commit(),
     )
 
