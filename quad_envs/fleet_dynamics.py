@@ -74,6 +74,18 @@ class ServiceSchedule:
         return back
 
 
+def fleet_changes(env_kwargs: dict[str, Any]) -> bool:
+    """
+    Whether ``MultiQuadNav-v0`` with ``env_kwargs`` has a fleet that changes during the episode: drones that join
+    late (``join_window``, or a ``join_steps`` above 0), leave at their targets (``hold_seconds``) or go out of
+    service (``absence_seconds``). Without them only collisions (``collision_mode="remove"``) remove drones.
+    """
+    join_steps = env_kwargs.get("join_steps")
+    return any(env_kwargs.get(key) is not None for key in ("join_window", "hold_seconds", "absence_seconds")) or bool(
+        join_steps is not None and np.any(np.asarray(join_steps) > 0)
+    )
+
+
 class FleetDynamics:
     """
     The settings of a fleet that changes during the episode, checked, in control steps (see

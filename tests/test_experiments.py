@@ -636,6 +636,7 @@ def test_the_value_quality_table_of_fleets_that_change_equals_a_hand_computation
     runs, by_hand = [], {}
     for seed in (0, 1):
         run = dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=2, critic="hybrid", seed=seed, timesteps=20_000)
+        run["env_kwargs"] = dict(fixed_drones=1, join_window=[0.0, 4.0])
         folder = tmp_path / RunSpec(**run).name / "logs" / "attempt_0"
         run.update(aggregated_reward=100.0 * (seed + 1), mean_present=1.5 + seed)
         folder.mkdir(parents=True)
@@ -648,7 +649,7 @@ def test_the_value_quality_table_of_fleets_that_change_equals_a_hand_computation
         tail = steps > 0.9 * steps[-1]  # the last tenth: the last 2 rows
         by_hand[seed] = (heads[tail].mean(), heads[tail].mean(axis=0), drift[tail].mean())
     single = dict(env_id="quad_envs/MultiQuadNav-v0", n_drones=2, critic="single", seed=0, timesteps=20_000)
-    runs.append({**single, "aggregated_reward": 90.0, "mean_present": 1.8})
+    runs.append({**single, "env_kwargs": dict(hold_seconds=2.0), "aggregated_reward": 90.0, "mean_present": 1.8})
     table = "\n".join(join_quality_lines(tmp_path, runs))
     reward = np.array([100.0 / 1.5, 200.0 / 2.5])
     quality = np.array([by_hand[s][0] for s in (0, 1)])
@@ -662,6 +663,8 @@ def test_the_value_quality_table_of_fleets_that_change_equals_a_hand_computation
     assert row in table
     assert f"| quad_envs/MultiQuadNav-v0 | 2 | single | 1 | {90 / 1.8:.3f} | n/a | n/a | n/a | n/a |" in table  # no log
     assert join_quality_lines(tmp_path, runs[2:]) == []  # without a run of several value heads: no table
+    fixed = [{**run, "env_kwargs": dict(collision_mode="remove", join_steps=[0, 0])} for run in runs]
+    assert join_quality_lines(tmp_path, fixed) == []  # a fixed fleet's logs have the key too, but no drone joins late
 
 
 def test_the_fair_profiles_take_each_critic_s_tuned_entry_and_the_joint_actor_overrides_it(tmp_path, monkeypatch):

@@ -435,14 +435,17 @@ JOIN_KEY, DRIFT_KEY = "train/join_explained_variance", "train/absent_value_drift
 
 def join_quality_lines(root: str | Path, runs: list[dict[str, Any]]) -> list[str]:
     """
-    For runs of fleets that change (logs with ``train/join_explained_variance``): per cell, over the last tenth of
-    training (:func:`last_tenth_mean`), how well the value heads predict the return where their drone appears (the
-    mean over heads, and its range over the heads), and how far an update moved the values of drones absent from
-    the whole rollout, each as mean ± sample SD over seeds. Empty for other runs.
+    For runs of fleets that change (:func:`quad_envs.fleet_dynamics.fleet_changes` of their env arguments; logs with
+    ``train/join_explained_variance``): per cell, over the last tenth of training (:func:`last_tenth_mean`), how well
+    the value heads predict the return where their drone appears (the mean over heads, and its range over the
+    heads), and how far an update moved the values of drones absent from the whole rollout, each as mean ± sample SD
+    over seeds. Empty for other runs (a fixed fleet logs the value quality at its episodes' starts too).
     """
+    from quad_envs.fleet_dynamics import fleet_changes
+
     cells: dict[tuple[str, int, str], list[list[dict[str, float]]]] = defaultdict(list)
     per_present: dict[tuple[str, int, str], list[float]] = defaultdict(list)
-    for run in runs:
+    for run in (run for run in runs if fleet_changes(run.get("env_kwargs") or {})):
         rows, key = progress_rows(Path(root) / _run_name(run)), (run["env_id"], run["n_drones"], run["critic"])
         if any(JOIN_KEY in row for row in rows):
             cells[key].append(rows)
